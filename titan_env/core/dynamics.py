@@ -1,0 +1,455 @@
+"""The parafoil-payload equations of motion: the one source of truth.
+
+The simulator integrates :func:`derivative` and the guidance linearises the same function
+(:func:`jacobians`, by complex step). Everything below is compiled with numba (cached on disk);
+the derivative is written for real and complex states alike, so complex-step differentiation
+gives exact Jacobians.
+
+State ``x`` (15,), inertial frame NED, body frame FRD (see ``frames``):
+
+====== ===================================== ======= =========
+index  meaning                               unit    frame
+====== ===================================== ======= =========
+0-2    r: position of the centre of mass     m       NED
+3-5    v: inertial velocity                  m/s     NED
+6-9    q: attitude quaternion, scalar first  -       NED <- FRD
+10-12  omega: angular velocity               rad/s   body FRD
+13     delta_l: left brake deflection        -       [0, 1]
+14     delta_r: right brake deflection       -       [0, 1]
+====== ===================================== ======= =========
+
+Control ``u`` (2,): commanded left and right brake deflections in [0, 1]. Each brake follows its
+command through a first-order lag (time constant ``tau``). Wind ``w`` (3,): air velocity [m/s] NED,
+held constant over a call (the environment updates it every control step).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from .mass import MassProperties
+from .params import AeroCoefficients, AtmosphereParams, VehicleParams
+
+N_STATE = 15
+N_CONTROL = 2
+
+# Indices into the packed parameter vector ``p`` (built by ``Model.pack``).
+P_MASS, P_G, P_RHO0, P_DECAY, P_SREF, P_B, P_C, P_CDA2, P_COSMU, P_SINMU, P_TAU, P_AM = range(12)
+P_AERO = 12  # 18 coefficients, in AeroCoefficients order (CL0 ... Cn_r)
+P_R1 = 30
+P_R2 = 33
+P_I0 = 36
+P_IGAS = 45
+P_MF = 54
+P_IF = 63
+P_G0 = 72  # 6x6 generalized mass, constant part (row-major)
+P_G1 = 108  # 6x6 generalized mass, part per unit density
+N_PARAMS = 144
+
+
+@dataclass(frozen=True)
+class Model:
+    """A parameter set bound into the packed vector the compiled dynamics read.
+
+    ``p``: (N_PARAMS,) float64. ``mass_properties`` is kept for reporting and tests.
+    """
+
+    vehicle: VehicleParams
+    aero: AeroCoefficients
+    atmosphere: AtmosphereParams
+    mass_properties: MassProperties
+    p: np.ndarray
+
+    @classmethod
+    def build(cls, vehicle: VehicleParams | None = None, aero: AeroCoefficients | None = None,
+              atmosphere: AtmosphereParams | None = None) -> "Model":
+        vehicle = vehicle or VehicleParams()
+        aero = aero or AeroCoefficients()
+        atmosphere = atmosphere or AtmosphereParams()
+        mp = MassProperties.from_vehicle(vehicle)
+        p = np.zeros(N_PARAMS)
+        p[P_MASS] = vehicle.mass
+        p[P_G] = atmosphere.gravity
+        p[P_RHO0] = atmosphere.rho0
+        p[P_DECAY] = atmosphere.decay
+        p[P_SREF] = vehicle.s_ref
+        p[P_B] = vehicle.span
+        p[P_C] = vehicle.chord
+        p[P_CDA2] = aero.CD_payload * vehicle.payload_side**2
+        p[P_COSMU] = math.cos(vehicle.rigging_angle)
+        p[P_SINMU] = math.sin(vehicle.rigging_angle)
+        p[P_TAU] = vehicle.brake_time_constant
+        p[P_AM] = 1.0 if vehicle.apparent_mass else 0.0
+        names = ["CL0", "CL_alpha", "CL_ds", "CD0", "CD_alpha2", "CD_ds", "CS_beta", "Cl_beta", "Cl_da",
+                 "Cl_p", "Cl_r", "Cm0", "Cm_alpha", "Cm_q", "Cn_beta", "Cn_da", "Cn_p", "Cn_r"]
+        p[P_AERO:P_AERO + 18] = [getattr(aero, n) for n in names]
+        p[P_R1:P_R1 + 3] = mp.r_canopy_B
+        p[P_R2:P_R2 + 3] = mp.r_payload_B
+        p[P_I0:P_I0 + 9] = mp.inertia_B.ravel()
+        p[P_IGAS:P_IGAS + 9] = mp.inertia_gas_B.ravel()
+        p[P_MF:P_MF + 9] = mp.apparent_mass_B.ravel()
+        p[P_IF:P_IF + 9] = mp.apparent_inertia_B.ravel()
+        G0, G1 = generalized_mass(vehicle.mass, mp, vehicle.apparent_mass)
+        p[P_G0:P_G0 + 36] = G0.ravel()
+        p[P_G1:P_G1 + 36] = G1.ravel()
+        p.setflags(write=False)
+        return cls(vehicle, aero, atmosphere, mp, p)
+
+    def with_apparent_mass(self, on: bool) -> "Model":
+        from dataclasses import replace
+        return Model.build(replace(self.vehicle, apparent_mass=on), self.aero, self.atmosphere)
+
+
+def generalized_mass(mass: float, mp: MassProperties, apparent_mass: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The 6x6 generalized mass matrix G(rho) = G0 + rho G1 acting on (a_B, omega_dot).
+
+    Without apparent mass it is blockdiag(m I3, I_B(rho)): eqs. 2 and 5. With it, the apparent mass
+    M_f and inertia I_f act at the canopy point r_c, which couples translation and rotation:
+
+        G = [[m I3 + M_f,   -M_f [r_c x]                    ],
+             [[r_c x] M_f,   I_B + I_f - [r_c x] M_f [r_c x]]]
+    """
+    G0 = np.zeros((6, 6))
+    G1 = np.zeros((6, 6))
+    G0[:3, :3] = mass * np.eye(3)
+    G0[3:, 3:] = mp.inertia_B
+    G1[3:, 3:] = mp.inertia_gas_B
+    if apparent_mass:
+        r = mp.r_canopy_B
+        S = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+        Mf = mp.apparent_mass_B
+        G1[:3, :3] = Mf
+        G1[:3, 3:] = -Mf @ S
+        G1[3:, :3] = S @ Mf
+        G1[3:, 3:] += mp.apparent_inertia_B - S @ Mf @ S
+    return G0, G1
+
+
+# --------------------------------------------------------------------------------------------
+# Compiled core
+# --------------------------------------------------------------------------------------------
+
+@nb.njit(cache=True, inline="always")
+def _cross(ax, ay, az, bx, by, bz):
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+@nb.njit(cache=True, inline="always")
+def _mat3(p, k, x, y, z):
+    """(p[k:k+9] as a 3x3 row-major matrix) @ (x, y, z)."""
+    return (p[k] * x + p[k + 1] * y + p[k + 2] * z,
+            p[k + 3] * x + p[k + 4] * y + p[k + 5] * z,
+            p[k + 6] * x + p[k + 7] * y + p[k + 8] * z)
+
+
+@nb.njit(cache=True)
+def _solve_spd(A, b, n):
+    """Solve A x = b in place (Gaussian elimination, no pivoting: A is symmetric positive
+    definite). Analytic in its entries, so complex-step differentiation passes through."""
+    for k in range(n):
+        piv = A[k, k]
+        for i in range(k + 1, n):
+            f = A[i, k] / piv
+            for j in range(k, n):
+                A[i, j] -= f * A[k, j]
+            b[i] -= f * b[k]
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for j in range(i + 1, n):
+            s -= A[i, j] * b[j]
+        b[i] = s / A[i, i]
+    return b
+
+
+@nb.njit(cache=True)
+def aero_loads(x, w, p):
+    """Aerodynamic force and moment about the centre of mass, body FRD (eqs. 9-23).
+
+    Returns (F (3,), M (3,), alpha, beta, V_canopy) with alpha, beta [rad] the canopy's
+    aerodynamic angles (eq. 15) and V_canopy [m/s] its airspeed.
+    """
+    q0, q1, q2, q3 = x[6], x[7], x[8], x[9]
+    qn = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    q0, q1, q2, q3 = q0 / qn, q1 / qn, q2 / qn, q3 / qn
+    # C_NB, standard scalar-first DCM
+    c00 = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
+    c01 = 2 * (q1 * q2 - q0 * q3)
+    c02 = 2 * (q1 * q3 + q0 * q2)
+    c10 = 2 * (q1 * q2 + q0 * q3)
+    c11 = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
+    c12 = 2 * (q2 * q3 - q0 * q1)
+    c20 = 2 * (q1 * q3 - q0 * q2)
+    c21 = 2 * (q2 * q3 + q0 * q1)
+    c22 = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+
+    rho = p[P_RHO0] * np.exp(p[P_DECAY] * x[2])  # eq. 27, h = -z
+    ax, ay, az = x[3] - w[0], x[4] - w[1], x[5] - w[2]
+    # air-relative velocity of the centre of mass, body axes: C_BN (v - w)
+    ub = c00 * ax + c10 * ay + c20 * az
+    vb = c01 * ax + c11 * ay + c21 * az
+    wb = c02 * ax + c12 * ay + c22 * az
+    ox, oy, oz = x[10], x[11], x[12]
+
+    # Canopy: local air velocity at its aerodynamic centre, in canopy axes (rigging angle mu).
+    r1x, r1y, r1z = p[P_R1], p[P_R1 + 1], p[P_R1 + 2]
+    tx, ty, tz = _cross(ox, oy, oz, r1x, r1y, r1z)
+    v1x, v1y, v1z = ub + tx, vb + ty, wb + tz
+    cm, sm = p[P_COSMU], p[P_SINMU]
+    up = cm * v1x - sm * v1z
+    vp = v1y
+    wp = sm * v1x + cm * v1z
+    vxz = np.sqrt(up * up + wp * wp)
+    V = np.sqrt(vxz * vxz + vp * vp)
+    alpha = 2.0 * np.arctan(wp / (vxz + up))  # = atan2(w, u), eq. 15, analytic form
+    beta = np.arctan(vp / vxz)  # eq. 15
+
+    a = P_AERO
+    dl, dr = x[13], x[14]
+    ds = 0.5 * (dl + dr)  # eq. 9
+    da = dr - dl  # eq. 10
+    CL = p[a] + p[a + 1] * alpha + p[a + 2] * ds  # eq. 12
+    CD = p[a + 3] + p[a + 4] * alpha * alpha + p[a + 5] * ds  # eq. 13
+    CS = p[a + 6] * beta  # eq. 14
+    qS = 0.5 * rho * V * V * p[P_SREF]  # qbar S_ref
+    # Wind axes in canopy axes: x_w along the air velocity, z_w = (-sin a, 0, cos a), y_w = z_w x x_w.
+    xwx, xwy, xwz = up / V, vp / V, wp / V
+    zwx, zwz = -wp / vxz, up / vxz
+    ywx, ywy, ywz = -up * vp / (vxz * V), vxz / V, -wp * vp / (vxz * V)
+    # eqs. 11, 16: drag against the air velocity, lift normal to it, side force opposing sideslip
+    fpx = qS * (-CD * xwx + CS * ywx - CL * zwx)
+    fpy = qS * (-CD * xwy + CS * ywy)
+    fpz = qS * (-CD * xwz + CS * ywz - CL * zwz)
+    # Canopy rates and moments (eqs. 18-21)
+    pp = cm * ox - sm * oz
+    qp = oy
+    rp = sm * ox + cm * oz
+    b, c = p[P_B], p[P_C]
+    Cl = p[a + 7] * beta + p[a + 8] * da + b / (2 * V) * (p[a + 9] * pp + p[a + 10] * rp)
+    Cm = p[a + 11] + p[a + 12] * alpha + c / (2 * V) * p[a + 13] * qp
+    Cn = p[a + 14] * beta + p[a + 15] * da + b / (2 * V) * (p[a + 16] * pp + p[a + 17] * rp)
+    mpx, mpy, mpz = qS * b * Cl, qS * c * Cm, qS * b * Cn
+    # canopy -> body: C_BP = R_y(mu)
+    f1x, f1y, f1z = cm * fpx + sm * fpz, fpy, -sm * fpx + cm * fpz
+    max_, may, maz = cm * mpx + sm * mpz, mpy, -sm * mpx + cm * mpz
+
+    # Payload drag at its own local air velocity (eq. 17's F_2).
+    r2x, r2y, r2z = p[P_R2], p[P_R2 + 1], p[P_R2 + 2]
+    tx, ty, tz = _cross(ox, oy, oz, r2x, r2y, r2z)
+    v2x, v2y, v2z = ub + tx, vb + ty, wb + tz
+    V2 = np.sqrt(v2x * v2x + v2y * v2y + v2z * v2z)
+    k2 = -0.5 * rho * p[P_CDA2] * V2
+    f2x, f2y, f2z = k2 * v2x, k2 * v2y, k2 * v2z
+
+    F = np.empty(3, dtype=x.dtype)
+    M = np.empty(3, dtype=x.dtype)
+    F[0], F[1], F[2] = f1x + f2x, f1y + f2y, f1z + f2z  # eq. 17
+    m1x, m1y, m1z = _cross(r1x, r1y, r1z, f1x, f1y, f1z)  # eq. 22
+    m2x, m2y, m2z = _cross(r2x, r2y, r2z, f2x, f2y, f2z)  # eq. 23
+    M[0], M[1], M[2] = m1x + max_ + m2x, m1y + may + m2y, m1z + maz + m2z  # eq. 8
+    return F, M, alpha, beta, V
+
+
+@nb.njit(cache=True)
+def derivative(x, u, w, p, out):
+    """State derivative x_dot (15,) into ``out``; see the module docstring for the layout.
+
+    With apparent mass off (p[P_AM] == 0) this is exactly the paper's eqs. 1-8 (in NED).
+    With it on, the Lissaman-Brown apparent mass and inertia act at the canopy through the 6x6
+    generalized mass matrix (docs/model.md, "Apparent mass").
+    """
+    q0, q1, q2, q3 = x[6], x[7], x[8], x[9]
+    qn = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    n0, n1, n2, n3 = q0 / qn, q1 / qn, q2 / qn, q3 / qn
+    c00 = n0 * n0 + n1 * n1 - n2 * n2 - n3 * n3
+    c01 = 2 * (n1 * n2 - n0 * n3)
+    c02 = 2 * (n1 * n3 + n0 * n2)
+    c10 = 2 * (n1 * n2 + n0 * n3)
+    c11 = n0 * n0 - n1 * n1 + n2 * n2 - n3 * n3
+    c12 = 2 * (n2 * n3 - n0 * n1)
+    c20 = 2 * (n1 * n3 - n0 * n2)
+    c21 = 2 * (n2 * n3 + n0 * n1)
+    c22 = n0 * n0 - n1 * n1 - n2 * n2 + n3 * n3
+
+    F, M, _, _, _ = aero_loads(x, w, p)
+    m, g = p[P_MASS], p[P_G]
+    rho = p[P_RHO0] * np.exp(p[P_DECAY] * x[2])
+    ox, oy, oz = x[10], x[11], x[12]
+    gbx, gby, gbz = g * c20, g * c21, g * c22  # C_BN (0, 0, g)
+
+    # I_B = rigid part + enclosed gas (eq. 24's rho V term)
+    # I_B omega, with I_B = rigid part + enclosed gas (eq. 24's rho V term)
+    hx, hy, hz = _mat3(p, P_I0, ox, oy, oz)
+    kx, ky, kz = _mat3(p, P_IGAS, ox, oy, oz)
+    hx, hy, hz = hx + rho * kx, hy + rho * ky, hz + rho * kz
+    gx, gy, gz = _cross(ox, oy, oz, hx, hy, hz)  # [omega x] I omega
+
+    A = np.empty((6, 6), dtype=x.dtype)
+    for i in range(6):
+        for j in range(6):
+            A[i, j] = p[P_G0 + 6 * i + j] + rho * p[P_G1 + 6 * i + j]
+    rhs = np.empty(6, dtype=x.dtype)
+    # eq. 2 in body axes (m a_B = F + m g_B) and eq. 5
+    rhs[0], rhs[1], rhs[2] = F[0] + m * gbx, F[1] + m * gby, F[2] + m * gbz
+    rhs[3], rhs[4], rhs[5] = M[0] - gx, M[1] - gy, M[2] - gz
+    if p[P_AM] != 0.0:
+        # Velocity-dependent apparent-mass loads (Kirchhoff): fluid momentum P = M_f v_c and angular
+        # momentum H = I_f omega at the canopy point, with v_c its air velocity (steady wind).
+        ax, ay, az = x[3] - w[0], x[4] - w[1], x[5] - w[2]
+        ub = c00 * ax + c10 * ay + c20 * az
+        vb = c01 * ax + c11 * ay + c21 * az
+        wb = c02 * ax + c12 * ay + c22 * az
+        rx, ry, rz = p[P_R1], p[P_R1 + 1], p[P_R1 + 2]
+        tx, ty, tz = _cross(ox, oy, oz, rx, ry, rz)
+        vrx, vry, vrz = ub + tx, vb + ty, wb + tz
+        Px, Py, Pz = _mat3(p, P_MF, vrx, vry, vrz)
+        Px, Py, Pz = rho * Px, rho * Py, rho * Pz
+        Hx, Hy, Hz = _mat3(p, P_IF, ox, oy, oz)
+        Hx, Hy, Hz = rho * Hx, rho * Hy, rho * Hz
+        wvx, wvy, wvz = _cross(ox, oy, oz, ub, vb, wb)
+        mwx, mwy, mwz = _mat3(p, P_MF, wvx, wvy, wvz)
+        wpx, wpy, wpz = _cross(ox, oy, oz, Px, Py, Pz)
+        # F_f + M_f a_B - M_f [r_c x] omega_dot: the part of the fluid force not in G
+        tfx, tfy, tfz = rho * mwx - wpx, rho * mwy - wpy, rho * mwz - wpz
+        whx, why, whz = _cross(ox, oy, oz, Hx, Hy, Hz)
+        mux, muy, muz = _cross(vrx, vry, vrz, Px, Py, Pz)  # Munk moment
+        stx, sty, stz = _cross(rx, ry, rz, tfx, tfy, tfz)
+        rhs[0] += tfx
+        rhs[1] += tfy
+        rhs[2] += tfz
+        rhs[3] += stx - whx - mux
+        rhs[4] += sty - why - muy
+        rhs[5] += stz - whz - muz
+    acc = _solve_spd(A, rhs, 6)  # (a_B, omega_dot)
+    aBx, aBy, aBz = acc[0], acc[1], acc[2]
+
+    out[0], out[1], out[2] = x[3], x[4], x[5]  # eq. 1
+    # eq. 2 / 3: v_dot = C_NB a_B (a_B already holds F/m + g in body axes)
+    out[3] = c00 * aBx + c01 * aBy + c02 * aBz
+    out[4] = c10 * aBx + c11 * aBy + c12 * aBz
+    out[5] = c20 * aBx + c21 * aBy + c22 * aBz
+    # eq. 6
+    out[6] = 0.5 * (-ox * q1 - oy * q2 - oz * q3)
+    out[7] = 0.5 * (ox * q0 + oz * q2 - oy * q3)
+    out[8] = 0.5 * (oy * q0 - oz * q1 + ox * q3)
+    out[9] = 0.5 * (oz * q0 + oy * q1 - ox * q2)
+    out[10], out[11], out[12] = acc[3], acc[4], acc[5]  # eq. 5
+    tau = p[P_TAU]
+    out[13] = (u[0] - x[13]) / tau
+    out[14] = (u[1] - x[14]) / tau
+    return out
+
+
+@nb.njit(cache=True)
+def rk4_step(x, u, w, p, h):
+    """One classical RK4 step of size h [s]; the quaternion is renormalised afterwards."""
+    n = x.shape[0]
+    k1 = np.empty(n, dtype=x.dtype)
+    k2 = np.empty(n, dtype=x.dtype)
+    k3 = np.empty(n, dtype=x.dtype)
+    k4 = np.empty(n, dtype=x.dtype)
+    xt = np.empty(n, dtype=x.dtype)
+    derivative(x, u, w, p, k1)
+    for i in range(n):
+        xt[i] = x[i] + 0.5 * h * k1[i]
+    derivative(xt, u, w, p, k2)
+    for i in range(n):
+        xt[i] = x[i] + 0.5 * h * k2[i]
+    derivative(xt, u, w, p, k3)
+    for i in range(n):
+        xt[i] = x[i] + h * k3[i]
+    derivative(xt, u, w, p, k4)
+    for i in range(n):
+        xt[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    qn = np.sqrt(xt[6] ** 2 + xt[7] ** 2 + xt[8] ** 2 + xt[9] ** 2)
+    for i in range(6, 10):
+        xt[i] = xt[i] / qn
+    return xt
+
+
+@nb.njit(cache=True)
+def _touchdown_substep(x, u, w, p, h):
+    """Within one substep that crosses the ground, find tau in (0, h] with altitude(RK4(x, tau)) = 0
+    (Illinois regula falsi on the RK4 map itself, so the touchdown state carries RK4 accuracy)."""
+    a, fa = 0.0, -x[2]
+    b = h
+    xb = rk4_step(x, u, w, p, b)
+    fb = -xb[2]
+    side = 0
+    for _ in range(60):
+        if fa - fb == 0.0:
+            break
+        tau = (a * fb - b * fa) / (fb - fa)
+        xt = rk4_step(x, u, w, p, tau)
+        ft = -xt[2]
+        if abs(ft) < 1e-10 or (b - a) < 1e-12:
+            return xt, tau
+        if ft * fb < 0:
+            a, fa = b, fb
+            b, fb = tau, ft
+            side = 0
+        else:
+            b, fb = tau, ft
+            if side == 1:
+                fa *= 0.5
+            side = 1
+        xb = xt
+    return xb, b
+
+
+@nb.njit(cache=True)
+def integrate(x, u, w, p, dt, substeps):
+    """Advance one control step of ``dt`` [s] in ``substeps`` RK4 steps with fixed u and w.
+
+    Stops at touchdown (altitude reaching 0), interpolated within the substep. Returns
+    (x_new, elapsed [s], touched_down, finite).
+    """
+    h = dt / substeps
+    elapsed = 0.0
+    for _ in range(substeps):
+        xn = rk4_step(x, u, w, p, h)
+        for i in range(xn.shape[0]):
+            if not np.isfinite(xn[i]):
+                return xn, elapsed + h, False, False
+        if xn[2] >= 0.0 and x[2] < 0.0:
+            xt, tau = _touchdown_substep(x, u, w, p, h)
+            return xt, elapsed + tau, True, True
+        x = xn
+        elapsed += h
+    return x, elapsed, False, True
+
+
+@nb.njit(cache=True)
+def jacobians(x, u, w, p):
+    """(A (15, 15), B (15, 2)): d(x_dot)/dx and d(x_dot)/du by complex-step differentiation
+    (step 1e-30i), exact to machine precision."""
+    n, m = x.shape[0], u.shape[0]
+    h = 1e-30
+    A = np.empty((n, n))
+    B = np.empty((n, m))
+    xc = x.astype(np.complex128)
+    uc = u.astype(np.complex128)
+    out = np.empty(n, dtype=np.complex128)
+    for j in range(n):
+        xc[j] = x[j] + 1j * h
+        derivative(xc, uc, w, p, out)
+        for i in range(n):
+            A[i, j] = out[i].imag / h
+        xc[j] = x[j]
+    for j in range(m):
+        uc[j] = u[j] + 1j * h
+        derivative(xc, uc, w, p, out)
+        for i in range(n):
+            B[i, j] = out[i].imag / h
+        uc[j] = u[j]
+    return A, B
+
+
+def derivative_py(x: np.ndarray, u: np.ndarray, w_N: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Convenience wrapper: a fresh x_dot array for float inputs."""
+    x = np.ascontiguousarray(x, dtype=float)
+    out = np.empty_like(x)
+    return derivative(x, np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(w_N, dtype=float), p, out)

@@ -1,0 +1,86 @@
+"""Frames, quaternions and conversions.
+
+Conventions (the one place they are written down; docs/model.md repeats them):
+
+* Inertial frame used *inside* the dynamics: NED (x North, y East, z Down), origin at the landing
+  target on the ground. Users see ENU (x East, y North, z Up) everywhere else: the environment's
+  observation and ``info``, the guidance outputs and the plots.
+* Body frame: FRD (x forward, y right, z down) at the system centre of mass. The suspension lines
+  run along body -z to the canopy.
+* Quaternion ``q = (q0, q1, q2, q3)``, scalar first, unit norm, rotating body vectors into the
+  inertial NED frame: ``v_N = C_NB(q) @ v_B`` with the standard scalar-first DCM. Its kinematics is
+  the paper's eq. 6, ``q_dot = 0.5 * Omega(omega_B) @ q``. The identity quaternion is level flight
+  heading North.
+* Heading psi: angle from North towards East [rad] (ENU users: from the +y axis towards +x).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# ENU <-> NED is a permutation with a sign: (e, n, u) -> (n, e, -u). It is its own inverse.
+ENU_TO_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+def enu_to_ned(v_enu: np.ndarray) -> np.ndarray:
+    """(..., 3) ENU vectors to NED."""
+    v = np.asarray(v_enu, dtype=float)
+    return np.stack([v[..., 1], v[..., 0], -v[..., 2]], axis=-1)
+
+
+def ned_to_enu(v_ned: np.ndarray) -> np.ndarray:
+    """(..., 3) NED vectors to ENU (the same permutation)."""
+    return enu_to_ned(v_ned)
+
+
+def quat_to_dcm(q: np.ndarray) -> np.ndarray:
+    """C_NB (3, 3) from a scalar-first unit quaternion q (4,): v_N = C_NB @ v_B."""
+    q0, q1, q2, q3 = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    return np.array([
+        [q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3, 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2)],
+        [2 * (q1 * q2 + q0 * q3), q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3, 2 * (q2 * q3 - q0 * q1)],
+        [2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3],
+    ])
+
+
+def quat_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Scalar-first quaternion of the 3-2-1 (yaw, pitch, roll) rotation NED <- FRD [rad]."""
+    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
+    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
+    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
+    return np.array([
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ])
+
+
+def quat_to_euler(q: np.ndarray) -> np.ndarray:
+    """(roll, pitch, yaw) [rad] of the 3-2-1 sequence, from a scalar-first quaternion."""
+    q0, q1, q2, q3 = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    roll = np.arctan2(2 * (q0 * q1 + q2 * q3), 1 - 2 * (q1 * q1 + q2 * q2))
+    pitch = np.arcsin(np.clip(2 * (q0 * q2 - q3 * q1), -1.0, 1.0))
+    yaw = np.arctan2(2 * (q0 * q3 + q1 * q2), 1 - 2 * (q2 * q2 + q3 * q3))
+    return np.array([roll, pitch, yaw])
+
+
+def omega_matrix(omega_B: np.ndarray) -> np.ndarray:
+    """Omega(omega_B) (4, 4) of the paper's eq. 6."""
+    wx, wy, wz = omega_B
+    return np.array([
+        [0.0, -wx, -wy, -wz],
+        [wx, 0.0, wz, -wy],
+        [wy, -wz, 0.0, wx],
+        [wz, wy, -wx, 0.0],
+    ])
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """[v x] (3, 3): skew(v) @ w == cross(v, w)."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def heading_ned(v_N: np.ndarray) -> float:
+    """Heading [rad] of a horizontal NED velocity, from North towards East."""
+    return float(np.arctan2(v_N[1], v_N[0]))

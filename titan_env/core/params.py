@@ -1,0 +1,157 @@
+"""Frozen, validated parameter sets of the parafoil-payload model.
+
+Every physical quantity is SI (m, kg, s, rad). The defaults reproduce the paper (Tables 1-3) and,
+where the paper is silent, the choices documented in ``docs/model.md`` (MODEL_NOTES section 3).
+An invalid value raises ``ValueError`` naming the field, the value and the allowed range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+
+def _check(obj, name: str, lo: float | None = None, hi: float | None = None,
+           lo_open: bool = False, hi_open: bool = False) -> None:
+    """Raise ValueError unless ``obj.name`` is a finite number within [lo, hi] (or open bounds)."""
+    value = getattr(obj, name)
+    cls = type(obj).__name__
+    lo_s = "-inf" if lo is None else f"{lo:g}"
+    hi_s = "inf" if hi is None else f"{hi:g}"
+    allowed = f"{'(' if lo_open or lo is None else '['}{lo_s}, {hi_s}{')' if hi_open or hi is None else ']'}"
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{cls}.{name} = {value!r} is not a number; allowed range {allowed}") from None
+    bad = not math.isfinite(v)
+    if lo is not None:
+        bad |= v <= lo if lo_open else v < lo
+    if hi is not None:
+        bad |= v >= hi if hi_open else v > hi
+    if bad:
+        raise ValueError(f"{cls}.{name} = {value!r} is outside the allowed range {allowed}")
+
+
+@dataclass(frozen=True)
+class AeroCoefficients:
+    """Aerodynamic coefficients of the canopy (paper Tables 1-2) and the payload drag.
+
+    Force coefficients are per radian; moment coefficients are about the canopy axes (body axes
+    rotated by the rigging angle). ``CD_alpha2`` is Table 1's row printed as "C_{L,alpha^2}"
+    (MODEL_NOTES section 2: it is the drag term of eq. 13).
+    """
+
+    CL0: float = 0.091
+    CL_alpha: float = 0.90
+    CL_ds: float = 0.21
+    CD0: float = 0.25
+    CD_alpha2: float = 0.12
+    CD_ds: float = 0.30
+    CS_beta: float = -0.23
+    Cl_beta: float = -0.036
+    Cl_da: float = -0.0035
+    Cl_p: float = -0.84
+    Cl_r: float = -0.082
+    Cm0: float = 0.25
+    Cm_alpha: float = -0.72
+    Cm_q: float = -1.49
+    Cn_beta: float = -0.0015
+    Cn_da: float = 0.0155
+    Cn_p: float = -0.082
+    Cn_r: float = -0.27
+    CD_payload: float = 1.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            _check(self, f.name)
+        _check(self, "CD_payload", 0.0)
+
+
+@dataclass(frozen=True)
+class AtmosphereParams:
+    """Titan's near-surface atmosphere and gravity.
+
+    rho0: surface density [kg/m^3]; decay: density scale rate [1/m], rho(h) = rho0 exp(-decay h)
+    (paper eq. 27); gravity: [m/s^2] (Table 3).
+    """
+
+    rho0: float = 5.43
+    decay: float = 0.512e-3
+    gravity: float = 1.352
+
+    def __post_init__(self) -> None:
+        _check(self, "rho0", 0.0, 100.0, lo_open=True)
+        _check(self, "decay", 0.0, 0.1)
+        _check(self, "gravity", 0.0, 30.0, lo_open=True)
+
+    def density(self, altitude: float) -> float:
+        """Density [kg/m^3] at ``altitude`` [m] above the target (eq. 27)."""
+        return self.rho0 * math.exp(-self.decay * altitude)
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Geometry, masses and actuators of the parafoil-payload system.
+
+    Fields (unit; source):
+      mass: total mass m [kg]; paper Table 3.
+      canopy_mass: canopy fabric and lines m1 [kg]; not in the paper (MODEL_NOTES 3).
+      span, chord: b, c [m]; paper appendix. Used for geometry, moment reference lengths and
+        apparent mass.
+      s_ref: aerodynamic reference area [m^2]; paper Table 3 (not b*c, see docs/model.md).
+      thickness_ratio: t/c [-]; the paper's "h = 0.14 c".
+      line_length: R [m], suspension line length; anhedral eps = b / (2R); default R = b.
+      rigging_angle: mu [rad], canopy incidence relative to the body x axis (positive nose up
+        about body y). Chosen for a statically stable glide (docs/model.md).
+      canopy_x: forward offset of the canopy aerodynamic centre from the payload [m], body x.
+      payload_side: edge of the cubic payload [m]; its drag area is payload_side^2.
+      brake_time_constant: first-order lag of each brake actuator [s].
+      apparent_mass: include the Lissaman-Brown apparent mass and inertia (6x6 generalized mass
+        matrix at the canopy). False reduces the dynamics exactly to the paper's eqs. 1-8.
+    """
+
+    mass: float = 201.4
+    canopy_mass: float = 6.0
+    span: float = 3.07
+    chord: float = 1.02
+    s_ref: float = 7.25
+    thickness_ratio: float = 0.14
+    line_length: float = 3.07
+    rigging_angle: float = math.radians(-12.0)
+    canopy_x: float = 0.0
+    payload_side: float = 0.8
+    brake_time_constant: float = 0.3
+    apparent_mass: bool = True
+
+    def __post_init__(self) -> None:
+        _check(self, "mass", 1.0, 1e4)
+        _check(self, "canopy_mass", 0.0, self.mass, lo_open=True, hi_open=True)
+        _check(self, "span", 0.1, 100.0)
+        _check(self, "chord", 0.05, 50.0)
+        _check(self, "s_ref", 0.01, 1e3)
+        _check(self, "thickness_ratio", 0.01, 0.5)
+        # eps = b/(2R) must stay below pi/2 for the arc geometry to make sense.
+        _check(self, "line_length", self.span / math.pi, 100.0, lo_open=True)
+        _check(self, "rigging_angle", -math.pi / 4, math.pi / 4)
+        _check(self, "canopy_x", -5.0, 5.0)
+        _check(self, "payload_side", 0.01, 10.0)
+        _check(self, "brake_time_constant", 1e-3, 10.0)
+        if not isinstance(self.apparent_mass, bool):
+            raise ValueError(f"VehicleParams.apparent_mass = {self.apparent_mass!r}; allowed: True or False")
+
+
+@dataclass(frozen=True)
+class IntegratorParams:
+    """Fixed-step RK4 settings.
+
+    dt: control (environment) step [s]; substeps: RK4 steps per control step.
+    """
+
+    dt: float = 0.1
+    substeps: int = 4
+
+    def __post_init__(self) -> None:
+        _check(self, "dt", 1e-4, 2.0)
+        if not isinstance(self.substeps, int) or not 1 <= self.substeps <= 1000:
+            raise ValueError(f"IntegratorParams.substeps = {self.substeps!r}; allowed: an integer in [1, 1000]")

@@ -1,0 +1,184 @@
+"""Wind models behind one small interface (MODEL_NOTES section 6).
+
+A wind model gives the air velocity ``w_enu`` (3,) [m/s] in ENU at time ``t`` [s] and position
+``r_enu`` (3,) [m]. ``reset(rng)`` starts a new realisation from a ``numpy.random.Generator`` (the
+environment passes one seeded from its own RNG, so episodes are reproducible). Any object with
+these two methods is accepted as a user-supplied model; subclassing :class:`WindModel` is optional.
+
+The environment samples the wind once per control step, at the start-of-step position, and holds
+it over the RK4 substeps (a zero-order hold; docs/model.md discusses the error, which is tiny for
+Titan's weak winds).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .params import _check
+
+
+class WindModel:
+    """Base class: still air. Subclasses override :meth:`velocity` and, if random, :meth:`reset`."""
+
+    name = "none"
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Start a new realisation."""
+
+    def velocity(self, t: float, r_enu: np.ndarray) -> np.ndarray:
+        """Air velocity (3,) [m/s], ENU, at time t [s] and position r_enu (3,) [m]."""
+        return np.zeros(3)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+
+class NoWind(WindModel):
+    """Still air."""
+
+
+def _vec3(value, what: str) -> np.ndarray:
+    v = np.asarray(value, dtype=float)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{what} = {value!r}; allowed: a finite 3-vector [m/s], ENU")
+    return v
+
+
+@dataclass(frozen=True)
+class ConstantWind(WindModel):
+    """Uniform, steady wind. velocity_enu: (3,) air velocity [m/s], ENU (where the air goes)."""
+
+    velocity_enu: tuple = (0.5, 0.0, 0.0)
+    name = "constant"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "velocity_enu", tuple(_vec3(self.velocity_enu, "ConstantWind.velocity_enu")))
+
+    def velocity(self, t: float, r_enu: np.ndarray) -> np.ndarray:
+        return np.array(self.velocity_enu)
+
+
+def log_profile(altitude: float, reference_height: float, roughness: float, depth: float) -> float:
+    """Boundary-layer speed factor: ln(1 + h/z0) / ln(1 + h_ref/z0), constant above ``depth``."""
+    h = min(max(altitude, 0.0), depth)
+    return math.log1p(h / roughness) / math.log1p(reference_height / roughness)
+
+
+@dataclass(frozen=True)
+class ShearWind(WindModel):
+    """Steady horizontal wind with a logarithmic boundary-layer profile.
+
+    speed: wind speed at ``reference_height`` [m/s]; direction: direction the air moves towards,
+    from North towards East [rad]; roughness: z0 [m]; depth: boundary-layer depth [m], above which
+    the speed stays at its value there.
+    """
+
+    speed: float = 1.0
+    direction: float = 0.0
+    reference_height: float = 200.0
+    roughness: float = 0.01
+    depth: float = 400.0
+    name = "shear"
+
+    def __post_init__(self) -> None:
+        _check(self, "speed", 0.0, 50.0)
+        _check(self, "direction", -4 * math.pi, 4 * math.pi)
+        _check(self, "reference_height", 1.0, 1e4)
+        _check(self, "roughness", 1e-5, 10.0)
+        _check(self, "depth", 1.0, 1e5)
+
+    def velocity(self, t: float, r_enu: np.ndarray) -> np.ndarray:
+        s = self.speed * log_profile(r_enu[2], self.reference_height, self.roughness, self.depth)
+        return np.array([s * math.sin(self.direction), s * math.cos(self.direction), 0.0])
+
+
+@dataclass(frozen=True)
+class TitanWindParams:
+    """Parameters of the Titan-like random wind (MODEL_NOTES section 6, Huygens descent data).
+
+    max_mean_speed: the mean wind speed at ``reference_height`` is uniform in [0, max] [m/s];
+    its direction is uniform in [0, 2 pi). The mean follows a log profile (roughness, depth [m]).
+    gust_std: standard deviation of the horizontal gusts [m/s]; gust_std_vertical likewise;
+    gust_time: correlation time of the AR(1) (first-order Gauss-Markov) gusts [s].
+    """
+
+    max_mean_speed: float = 1.0
+    reference_height: float = 200.0
+    roughness: float = 0.01
+    depth: float = 400.0
+    gust_std: float = 0.15
+    gust_std_vertical: float = 0.05
+    gust_time: float = 5.0
+
+    def __post_init__(self) -> None:
+        _check(self, "max_mean_speed", 0.0, 20.0)
+        _check(self, "reference_height", 1.0, 1e4)
+        _check(self, "roughness", 1e-5, 10.0)
+        _check(self, "depth", 1.0, 1e5)
+        _check(self, "gust_std", 0.0, 10.0)
+        _check(self, "gust_std_vertical", 0.0, 10.0)
+        _check(self, "gust_time", 0.01, 1e4)
+
+
+@dataclass
+class TitanWind(WindModel):
+    """Titan-like default: a random mean wind with shear plus AR(1) gusts.
+
+    The gust state is advanced by the exact discretisation of a first-order Gauss-Markov process
+    over the time elapsed since the previous call, so it is independent of the control step
+    (given the same call times). Calls must come with non-decreasing ``t``.
+    """
+
+    params: TitanWindParams = field(default_factory=TitanWindParams)
+    name = "titan"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.params, TitanWindParams):
+            raise ValueError(f"TitanWind.params = {self.params!r}; allowed: a TitanWindParams")
+        self._rng = np.random.default_rng(0)
+        self.reset(self._rng)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+        p = self.params
+        self.mean_speed = float(rng.uniform(0.0, p.max_mean_speed))
+        self.direction = float(rng.uniform(0.0, 2 * math.pi))
+        self._std = np.array([p.gust_std, p.gust_std, p.gust_std_vertical])
+        self._gust = self._std * rng.standard_normal(3)
+        self._t = 0.0
+
+    def velocity(self, t: float, r_enu: np.ndarray) -> np.ndarray:
+        p = self.params
+        dt = t - self._t
+        if dt < 0:
+            raise ValueError(f"TitanWind.velocity called with t = {t} before the previous call's t = {self._t}")
+        if dt > 0:
+            phi = math.exp(-dt / p.gust_time)
+            self._gust = phi * self._gust + self._std * math.sqrt(1 - phi * phi) * self._rng.standard_normal(3)
+            self._t = t
+        s = self.mean_speed * log_profile(r_enu[2], p.reference_height, p.roughness, p.depth)
+        return np.array([s * math.sin(self.direction), s * math.cos(self.direction), 0.0]) + self._gust
+
+    def mean_velocity(self, r_enu: np.ndarray) -> np.ndarray:
+        """The mean (gust-free) wind (3,) [m/s], ENU, at r_enu."""
+        p = self.params
+        s = self.mean_speed * log_profile(r_enu[2], p.reference_height, p.roughness, p.depth)
+        return np.array([s * math.sin(self.direction), s * math.cos(self.direction), 0.0])
+
+
+WIND_MODELS = {"none": NoWind, "constant": ConstantWind, "shear": ShearWind, "titan": TitanWind}
+
+
+def make_wind(spec) -> WindModel:
+    """A wind model from a name in WIND_MODELS (defaults) or a user object with reset/velocity."""
+    if isinstance(spec, str):
+        if spec not in WIND_MODELS:
+            raise ValueError(f"wind = {spec!r} is unknown; allowed: {sorted(WIND_MODELS)} or a wind model object")
+        return WIND_MODELS[spec]()
+    if callable(getattr(spec, "velocity", None)) and callable(getattr(spec, "reset", None)):
+        return spec
+    raise ValueError(f"wind = {spec!r}; allowed: one of {sorted(WIND_MODELS)} or an object with "
+                     "reset(rng) and velocity(t, r_enu) methods")

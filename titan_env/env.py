@@ -1,0 +1,378 @@
+"""TitanParafoil-v0: the paper's 6DoF parafoil-payload landing on Titan as a Gymnasium environment."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from .core.dynamics import Model, integrate
+from .core.frames import quat_from_euler
+from .core.params import AeroCoefficients, AtmosphereParams, IntegratorParams, VehicleParams, _check
+from .core.wind import WindModel, make_wind
+from .scenarios import NOMINAL_R0_ENU, NOMINAL_V0_ENU
+
+START_MODES = ("nominal", "random")
+
+
+class NumericalError(RuntimeError):
+    """The simulated state became non-finite; the message carries the time and the last state."""
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Reward weights.
+
+    control_effort: w_u [1/s], running cost w_u (delta_s^2 + delta_a^2) dt on the commanded brakes;
+    miss: [1/m], on the horizontal miss distance at touchdown;
+    touchdown_speed: [s/m], on the ground-relative speed at touchdown.
+    """
+
+    control_effort: float = 0.01
+    miss: float = 1.0
+    touchdown_speed: float = 0.1
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            _check(self, f.name, 0.0, 1e6)
+
+
+@dataclass(frozen=True)
+class RandomStart:
+    """The randomised start distribution (``start="random"``), for training.
+
+    r0_scale and v0_scale are uniform in [scale_low, scale_high] (covering the sensitivity grid's
+    0.8-1.2), and the horizontal start position is rotated about the target by an angle uniform in
+    [-azimuth, azimuth] [rad] (the velocity is rotated with it, so the geometry stays the paper's).
+    """
+
+    scale_low: float = 0.75
+    scale_high: float = 1.25
+    azimuth: float = math.radians(15.0)
+
+    def __post_init__(self) -> None:
+        _check(self, "scale_low", 0.1, 10.0)
+        _check(self, "scale_high", self.scale_low, 10.0)
+        _check(self, "azimuth", 0.0, math.pi)
+
+
+def _vec3_or_none(value, name):
+    if value is None:
+        return None
+    v = np.asarray(value, dtype=float)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} = {value!r}; allowed: None or a finite 3-vector, ENU")
+    return tuple(float(c) for c in v)
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines an episode. Each field is a keyword of ``gym.make`` and of
+    ``reset(options=...)`` (there it applies to that episode only)."""
+
+    wind: Any = "titan"
+    r0_scale: float = 1.0
+    v0_scale: float = 1.0
+    r0: tuple | None = None
+    v0: tuple | None = None
+    start: str = "nominal"
+    random_start: RandomStart = field(default_factory=RandomStart)
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    aero: AeroCoefficients = field(default_factory=AeroCoefficients)
+    atmosphere: AtmosphereParams = field(default_factory=AtmosphereParams)
+    integrator: IntegratorParams = field(default_factory=IntegratorParams)
+    reward: RewardWeights = field(default_factory=RewardWeights)
+    max_time: float = 200.0
+    wind_estimate_noise: float | None = None
+
+    def __post_init__(self) -> None:
+        _check(self, "r0_scale", 0.0, 100.0, lo_open=True)
+        _check(self, "v0_scale", 0.0, 100.0, lo_open=True)
+        _check(self, "max_time", 0.0, 1e5, lo_open=True)
+        if self.start not in START_MODES:
+            raise ValueError(f"start = {self.start!r} is unknown; allowed: {START_MODES}")
+        if self.wind_estimate_noise is not None:
+            _check(self, "wind_estimate_noise", 0.0, 100.0)
+        for name, cls in (("random_start", RandomStart), ("vehicle", VehicleParams), ("aero", AeroCoefficients),
+                          ("atmosphere", AtmosphereParams), ("integrator", IntegratorParams),
+                          ("reward", RewardWeights)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"{name} = {getattr(self, name)!r}; allowed: a {cls.__name__}")
+        object.__setattr__(self, "r0", _vec3_or_none(self.r0, "r0"))
+        object.__setattr__(self, "v0", _vec3_or_none(self.v0, "v0"))
+        r0 = self.r0 if self.r0 is not None else NOMINAL_R0_ENU
+        if r0[2] <= 0:
+            raise ValueError(f"r0 = {r0!r} starts at or below the ground; allowed: altitude r0[2] > 0")
+        make_wind(self.wind)  # validates the name or the object
+
+    @classmethod
+    def from_kwargs(cls, base: "EnvConfig | None" = None, **kwargs) -> "EnvConfig":
+        allowed = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(kwargs) - allowed)
+        if unknown:
+            raise ValueError(f"unknown option(s) {unknown}; allowed: {sorted(allowed)}")
+        return dataclasses.replace(base, **kwargs) if base is not None else cls(**kwargs)
+
+
+OBS_BASE = 15
+OBS_WIND = 2
+
+
+class TitanParafoilEnv(gym.Env):
+    """Guided parafoil-payload landing on Titan (6DoF, paper: Mazouz et al. 2021 as replicated by
+    Ganganath).
+
+    The vehicle starts at ``r0`` (nominal [9, -7, 183] m, East North Up, target at the origin) with
+    velocity ``v0`` (nominal [9, 0, -8] m/s) and must touch down on the target. The dynamics are
+    the rigid-body eqs. 1-8 with the canopy and payload aerodynamics of eqs. 9-23 (Tables 1-2),
+    mass properties of eqs. 24-25 and the Lissaman-Brown apparent mass (docs/model.md).
+
+    ## Action space
+    ``Box(-1, 1, (2,), float32)``:
+
+    ===== ============================== =======================================
+    index meaning                        mapping
+    ===== ============================== =======================================
+    0     left brake command             -1 fully released, +1 fully pulled
+    1     right brake command            delta = (a + 1) / 2 in [0, 1]
+    ===== ============================== =======================================
+
+    Each brake follows its command through a first-order lag (``vehicle.brake_time_constant``,
+    0.3 s). delta_s = (delta_r + delta_l)/2 and delta_a = delta_r - delta_l (eqs. 9-10). Values
+    outside [-1, 1] are clipped; NaN or inf raise ``ValueError``.
+
+    ## Observation space
+    ``Box(float32)`` of shape (15,), or (17,) with ``wind_estimate_noise`` set:
+
+    ===== ========================================= ====== ===================
+    index meaning                                   unit   frame
+    ===== ========================================= ====== ===================
+    0-2   position of the centre of mass            m      ENU, target origin
+    3-5   inertial (ground-relative) velocity       m/s    ENU
+    6-9   attitude quaternion, scalar first         -      body FRD -> NED
+    10-12 angular velocity (p, q, r)                rad/s  body FRD
+    13-14 actual brake deflections delta_l, delta_r -      [0, 1]
+    15-16 noisy wind estimate (East, North), opt.   m/s    ENU
+    ===== ========================================= ====== ===================
+
+    The identity quaternion is level flight heading North. The wind is not observed unless
+    ``wind_estimate_noise`` (a standard deviation [m/s]) is given; then entries 15-16 hold the true
+    horizontal wind plus Gaussian noise of that size, redrawn every step.
+
+    ## Reward
+    Every step: ``-w_u (delta_s^2 + delta_a^2) dt`` on the commanded brakes. At touchdown, in
+    addition: ``-w_miss * miss_distance - w_speed * touchdown_speed``. Defaults (``RewardWeights``):
+    w_u = 0.01 1/s, w_miss = 1 1/m, w_speed = 0.1 s/m.
+
+    ## Starting state
+    ``start="nominal"``: r0 = r0_scale * [9, -7, 183] m and v0 = v0_scale * [9, 0, -8] m/s, unless
+    ``r0``/``v0`` are given explicitly (ENU). ``start="random"`` draws the scales and an azimuth
+    rotation from ``RandomStart`` (training distribution covering the sensitivity grid). Attitude
+    level, heading along the horizontal velocity, omega = 0, brakes released.
+
+    ## Episode end
+    ``terminated`` at touchdown (altitude 0, interpolated within the RK4 substep). ``truncated``
+    when the simulated time reaches ``max_time`` (200 s). A non-finite state raises
+    ``NumericalError``.
+
+    ## Info
+    Always: ``position_enu`` (3,) [m], ``velocity_enu`` (3,) [m/s], ``time`` [s]. At touchdown also:
+    ``miss_distance`` [m] (horizontal), ``touchdown_speed`` [m/s], ``control_effort``
+    (integral of delta_s^2 + delta_a^2 dt [s]), ``wind_enu`` (3,) [m/s] and
+    ``upwind_heading_error`` [rad] (angle between the ground track and the upwind direction;
+    NaN in still air).
+
+    ## Options
+    Keywords of ``gym.make`` and of ``reset(options=...)``: the fields of ``EnvConfig``
+    (``wind`` = "none" | "constant" | "shear" | "titan" | a wind model object, ``r0_scale``,
+    ``v0_scale``, ``r0``, ``v0``, ``start``, ``vehicle``, ``aero``, ``atmosphere``, ``integrator``,
+    ``reward``, ``max_time``, ``wind_estimate_noise``). Unknown names or invalid values raise
+    ``ValueError``.
+
+    ## Version history
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+
+    def __init__(self, render_mode: str | None = None, **kwargs) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode = {render_mode!r}; allowed: None or {self.metadata['render_modes']}")
+        self.render_mode = render_mode
+        self.config = EnvConfig.from_kwargs(None, **kwargs)
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        n = OBS_BASE + (OBS_WIND if self.config.wind_estimate_noise is not None else 0)
+        # Finite physical bounds, far beyond anything a flight reaches.
+        high = np.array([1e5] * 3 + [1e3] * 3 + [1.0] * 4 + [1e3] * 3 + [1.0] * 2 + [1e3] * (n - OBS_BASE),
+                        dtype=np.float32)
+        low = -high
+        low[13:15], high[13:15] = 0.0, 1.0
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self._model_cache: dict = {}
+        self._episode = self.config
+        self._bind(self.config)
+        self._x = None
+        self._renderer = None
+
+    # -- configuration -------------------------------------------------------------------------
+
+    def _bind(self, cfg: EnvConfig) -> None:
+        key = (cfg.vehicle, cfg.aero, cfg.atmosphere)
+        model = self._model_cache.get(key)
+        if model is None:
+            model = self._model_cache[key] = Model.build(cfg.vehicle, cfg.aero, cfg.atmosphere)
+        self.model = model
+        self._p = model.p
+        self._dt = cfg.integrator.dt
+        self._nsub = cfg.integrator.substeps
+        self._wind: WindModel = make_wind(cfg.wind) if isinstance(cfg.wind, str) else cfg.wind
+        self._w = cfg.reward
+
+    # -- gymnasium API ---------------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        cfg = self.config
+        if options:
+            if not isinstance(options, dict):
+                raise ValueError(f"options = {options!r}; allowed: None or a dict of EnvConfig fields")
+            cfg = EnvConfig.from_kwargs(self.config, **options)
+            if (cfg.wind_estimate_noise is None) != (self.config.wind_estimate_noise is None):
+                raise ValueError("options['wind_estimate_noise'] cannot switch the wind estimate on or off per "
+                                 "episode (it changes the observation space); set it in gym.make")
+        self._episode = cfg
+        self._bind(cfg)
+        rng = self.np_random
+        r0 = np.array(cfg.r0, dtype=float) if cfg.r0 is not None else cfg.r0_scale * NOMINAL_R0_ENU
+        v0 = np.array(cfg.v0, dtype=float) if cfg.v0 is not None else cfg.v0_scale * NOMINAL_V0_ENU
+        if cfg.start == "random":
+            rs = cfg.random_start
+            sr, sv = rng.uniform(rs.scale_low, rs.scale_high, 2)
+            ang = rng.uniform(-rs.azimuth, rs.azimuth)
+            c, s = math.cos(ang), math.sin(ang)
+            rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            r0 = rot @ (sr * (np.array(cfg.r0) if cfg.r0 is not None else NOMINAL_R0_ENU))
+            v0 = rot @ (sv * (np.array(cfg.v0) if cfg.v0 is not None else NOMINAL_V0_ENU))
+        # Separate streams for the wind and the observation noise, both from the env's RNG.
+        wind_seed, noise_seed = rng.integers(0, 2**63 - 1, size=2)
+        self._wind.reset(np.random.default_rng(int(wind_seed)))
+        self._noise_rng = np.random.default_rng(int(noise_seed))
+        x = np.zeros(15)
+        x[0:3] = (r0[1], r0[0], -r0[2])  # ENU -> NED
+        x[3:6] = (v0[1], v0[0], -v0[2])
+        x[6:10] = quat_from_euler(0.0, 0.0, math.atan2(v0[0], v0[1]))  # level, heading along v0
+        self._x = x
+        self._t = 0.0
+        self._effort = 0.0
+        self._done = False
+        self._cur_wind = self._wind.velocity(0.0, r0)
+        if self.render_mode is not None:
+            self._history = [(0.0, x.copy())]
+        return self._obs(), self._info()
+
+    def step(self, action):
+        if self._x is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (2,):
+            raise ValueError(f"action has shape {np.shape(action)}; allowed: (2,) = [left, right] in [-1, 1]")
+        if not (math.isfinite(a[0]) and math.isfinite(a[1])):
+            raise ValueError(f"action = {action!r} contains NaN or inf; allowed: finite values in [-1, 1]")
+        u = np.minimum(np.maximum(0.5 * (a + 1.0), 0.0), 1.0)
+        x = self._x
+        w = self._cur_wind
+        w_ned = np.array((w[1], w[0], -w[2]))
+        x_new, elapsed, touched, finite = integrate(x, u, w_ned, self._p, self._dt, self._nsub)
+        if not finite:
+            raise NumericalError(f"non-finite state at t = {self._t + elapsed:.3f} s after action {u} from state "
+                                 f"{x.tolist()} with wind {w.tolist()}")
+        self._x = x_new
+        self._t += elapsed
+        ds, da = 0.5 * (u[0] + u[1]), u[1] - u[0]
+        effort = (ds * ds + da * da) * elapsed
+        self._effort += effort
+        reward = -self._w.control_effort * effort
+        r_enu = np.array((x_new[1], x_new[0], -x_new[2]))
+        if not touched:
+            self._cur_wind = self._wind.velocity(self._t, r_enu)
+        info = self._info(r_enu)
+        if touched:
+            r_enu[2] = 0.0
+            miss = math.hypot(r_enu[0], r_enu[1])
+            speed = math.sqrt(x_new[3] ** 2 + x_new[4] ** 2 + x_new[5] ** 2)
+            reward -= self._w.miss * miss + self._w.touchdown_speed * speed
+            info.update(self._touchdown_info(miss, speed))
+        truncated = (not touched) and self._t >= self._episode.max_time - 1e-9
+        if self.render_mode is not None:
+            self._history.append((self._t, x_new.copy()))
+            if self.render_mode == "human":
+                self.render()
+        return self._obs(), float(reward), bool(touched), bool(truncated), info
+
+    # -- helpers ---------------------------------------------------------------------------------
+
+    def _obs(self) -> np.ndarray:
+        x = self._x
+        base = (x[1], x[0], -x[2], x[4], x[3], -x[5], x[6], x[7], x[8], x[9], x[10], x[11], x[12], x[13], x[14])
+        if self._episode.wind_estimate_noise is None:
+            return np.array(base, dtype=np.float32)
+        w = self._cur_wind[:2] + self._episode.wind_estimate_noise * self._noise_rng.standard_normal(2)
+        return np.array(base + (w[0], w[1]), dtype=np.float32)
+
+    def _info(self, r_enu: np.ndarray | None = None) -> dict:
+        x = self._x
+        if r_enu is None:
+            r_enu = np.array((x[1], x[0], -x[2]))
+        return {"position_enu": r_enu, "velocity_enu": np.array((x[4], x[3], -x[5])), "time": self._t}
+
+    def _touchdown_info(self, miss: float, speed: float) -> dict:
+        x = self._x
+        w = self._cur_wind
+        v_e, v_n = x[4], x[3]
+        if math.hypot(w[0], w[1]) > 1e-9 and math.hypot(v_e, v_n) > 1e-9:
+            track = math.atan2(v_e, v_n)
+            upwind = math.atan2(-w[0], -w[1])
+            err = abs((track - upwind + math.pi) % (2 * math.pi) - math.pi)
+        else:
+            err = float("nan")
+        return {"miss_distance": miss, "touchdown_speed": speed, "control_effort": self._effort,
+                "wind_enu": np.array(w), "upwind_heading_error": err}
+
+    @property
+    def state(self) -> np.ndarray:
+        """The full internal state (15,) (NED/FRD layout of ``titan_env.core.dynamics``), a copy."""
+        return self._x.copy()
+
+    @property
+    def wind_model(self) -> WindModel:
+        """The wind model of the current episode (its hidden truth; policies must not read it)."""
+        return self._wind
+
+    @property
+    def time(self) -> float:
+        return self._t
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        from .render import TrajectoryRenderer
+
+        if self._renderer is None:
+            self._renderer = TrajectoryRenderer(self.render_mode)
+        return self._renderer.draw(self._history)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
