@@ -16,7 +16,7 @@ class TrajectoryRenderer:
     ``mode="human"`` draws into an interactive window.
     """
 
-    def __init__(self, mode: str, size: tuple[float, float] = (8.0, 4.0), dpi: int = 80) -> None:
+    def __init__(self, mode: str, size: tuple[float, float] = (10.0, 4.5), dpi: int = 80) -> None:
         import matplotlib
 
         if mode == "rgb_array":
@@ -56,7 +56,7 @@ class TrajectoryRenderer:
         ax.set_xlabel("East [m]")
         ax.set_ylabel("North [m]")
         ax.set_zlabel("Up [m]")
-        ax.set_title(f"t = {t[-1]:.1f} s, h = {r[-1, 2]:.1f} m")
+        ax.set_title(f"t = {t[-1]:.1f} s, h = {max(r[-1, 2], 0.0):.1f} m")
         ax2.plot(r[:, 0], r[:, 1], "b-")
         ax2.plot(0, 0, "rx")
         ax2.set_aspect("equal", adjustable="datalim")
