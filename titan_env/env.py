@@ -11,7 +11,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .core.dynamics import Model, integrate
+from .core.dynamics import Model, control_step
 from .core.frames import quat_from_euler
 from .core.params import AeroCoefficients, AtmosphereParams, IntegratorParams, VehicleParams, _check
 from .core.wind import WindModel, make_wind
@@ -283,36 +283,35 @@ class TitanParafoilEnv(gym.Env):
             raise ValueError(f"action has shape {np.shape(action)}; allowed: (2,) = [left, right] in [-1, 1]")
         if not (math.isfinite(a[0]) and math.isfinite(a[1])):
             raise ValueError(f"action = {action!r} contains NaN or inf; allowed: finite values in [-1, 1]")
-        u = np.minimum(np.maximum(0.5 * (a + 1.0), 0.0), 1.0)
         x = self._x
-        w = self._cur_wind
-        w_ned = np.array((w[1], w[0], -w[2]))
-        x_new, elapsed, touched, finite = integrate(x, u, w_ned, self._p, self._dt, self._nsub)
+        obs = np.empty(self.observation_space.shape, dtype=np.float32)
+        x_new, elapsed, touched, finite, effort = control_step(x, a, self._cur_wind, self._p, self._dt,
+                                                               self._nsub, obs)
         if not finite:
-            raise NumericalError(f"non-finite state at t = {self._t + elapsed:.3f} s after action {u} from state "
-                                 f"{x.tolist()} with wind {w.tolist()}")
+            raise NumericalError(f"non-finite state at t = {self._t + elapsed:.3f} s after action {a.tolist()} "
+                                 f"from state {x.tolist()} with wind {self._cur_wind.tolist()}")
         self._x = x_new
         self._t += elapsed
-        ds, da = 0.5 * (u[0] + u[1]), u[1] - u[0]
-        effort = (ds * ds + da * da) * elapsed
         self._effort += effort
         reward = -self._w.control_effort * effort
         r_enu = np.array((x_new[1], x_new[0], -x_new[2]))
         if not touched:
             self._cur_wind = self._wind.velocity(self._t, r_enu)
-        info = self._info(r_enu)
+        info = {"position_enu": r_enu, "velocity_enu": np.array((x_new[4], x_new[3], -x_new[5])), "time": self._t}
         if touched:
             r_enu[2] = 0.0
             miss = math.hypot(r_enu[0], r_enu[1])
             speed = math.sqrt(x_new[3] ** 2 + x_new[4] ** 2 + x_new[5] ** 2)
             reward -= self._w.miss * miss + self._w.touchdown_speed * speed
             info.update(self._touchdown_info(miss, speed))
+        if self._episode.wind_estimate_noise is not None:
+            obs[15:17] = self._wind_estimate()
         truncated = (not touched) and self._t >= self._episode.max_time - 1e-9
         if self.render_mode is not None:
             self._history.append((self._t, x_new.copy()))
             if self.render_mode == "human":
                 self.render()
-        return self._obs(), float(reward), bool(touched), bool(truncated), info
+        return obs, float(reward), bool(touched), bool(truncated), info
 
     # -- helpers ---------------------------------------------------------------------------------
 
@@ -321,8 +320,10 @@ class TitanParafoilEnv(gym.Env):
         base = (x[1], x[0], -x[2], x[4], x[3], -x[5], x[6], x[7], x[8], x[9], x[10], x[11], x[12], x[13], x[14])
         if self._episode.wind_estimate_noise is None:
             return np.array(base, dtype=np.float32)
-        w = self._cur_wind[:2] + self._episode.wind_estimate_noise * self._noise_rng.standard_normal(2)
-        return np.array(base + (w[0], w[1]), dtype=np.float32)
+        return np.array(base + tuple(self._wind_estimate()), dtype=np.float32)
+
+    def _wind_estimate(self) -> np.ndarray:
+        return self._cur_wind[:2] + self._episode.wind_estimate_noise * self._noise_rng.standard_normal(2)
 
     def _info(self, r_enu: np.ndarray | None = None) -> dict:
         x = self._x

@@ -172,6 +172,17 @@ def aero_loads(x, w, p):
     Returns (F (3,), M (3,), alpha, beta, V_canopy) with alpha, beta [rad] the canopy's
     aerodynamic angles (eq. 15) and V_canopy [m/s] its airspeed.
     """
+    fx, fy, fz, mx, my, mz, alpha, beta, V = _aero(x, w, p)
+    F = np.empty(3, dtype=x.dtype)
+    M = np.empty(3, dtype=x.dtype)
+    F[0], F[1], F[2] = fx, fy, fz
+    M[0], M[1], M[2] = mx, my, mz
+    return F, M, alpha, beta, V
+
+
+@nb.njit(cache=True, inline="always")
+def _aero(x, w, p):
+    """aero_loads as scalars: (Fx, Fy, Fz, Mx, My, Mz, alpha, beta, V)."""
     q0, q1, q2, q3 = x[6], x[7], x[8], x[9]
     qn = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
     q0, q1, q2, q3 = q0 / qn, q1 / qn, q2 / qn, q3 / qn
@@ -244,13 +255,11 @@ def aero_loads(x, w, p):
     k2 = -0.5 * rho * p[P_CDA2] * V2
     f2x, f2y, f2z = k2 * v2x, k2 * v2y, k2 * v2z
 
-    F = np.empty(3, dtype=x.dtype)
-    M = np.empty(3, dtype=x.dtype)
-    F[0], F[1], F[2] = f1x + f2x, f1y + f2y, f1z + f2z  # eq. 17
     m1x, m1y, m1z = _cross(r1x, r1y, r1z, f1x, f1y, f1z)  # eq. 22
     m2x, m2y, m2z = _cross(r2x, r2y, r2z, f2x, f2y, f2z)  # eq. 23
-    M[0], M[1], M[2] = m1x + max_ + m2x, m1y + may + m2y, m1z + maz + m2z  # eq. 8
-    return F, M, alpha, beta, V
+    return (f1x + f2x, f1y + f2y, f1z + f2z,  # eq. 17
+            m1x + max_ + m2x, m1y + may + m2y, m1z + maz + m2z,  # eq. 8
+            alpha, beta, V)
 
 
 @nb.njit(cache=True)
@@ -274,7 +283,7 @@ def derivative(x, u, w, p, out):
     c21 = 2 * (n2 * n3 + n0 * n1)
     c22 = n0 * n0 - n1 * n1 - n2 * n2 + n3 * n3
 
-    F, M, _, _, _ = aero_loads(x, w, p)
+    Fx, Fy, Fz, Mx, My, Mz, _, _, _ = _aero(x, w, p)
     m, g = p[P_MASS], p[P_G]
     rho = p[P_RHO0] * np.exp(p[P_DECAY] * x[2])
     ox, oy, oz = x[10], x[11], x[12]
@@ -293,8 +302,8 @@ def derivative(x, u, w, p, out):
             A[i, j] = p[P_G0 + 6 * i + j] + rho * p[P_G1 + 6 * i + j]
     rhs = np.empty(6, dtype=x.dtype)
     # eq. 2 in body axes (m a_B = F + m g_B) and eq. 5
-    rhs[0], rhs[1], rhs[2] = F[0] + m * gbx, F[1] + m * gby, F[2] + m * gbz
-    rhs[3], rhs[4], rhs[5] = M[0] - gx, M[1] - gy, M[2] - gz
+    rhs[0], rhs[1], rhs[2] = Fx + m * gbx, Fy + m * gby, Fz + m * gbz
+    rhs[3], rhs[4], rhs[5] = Mx - gx, My - gy, Mz - gz
     if p[P_AM] != 0.0:
         # Velocity-dependent apparent-mass loads (Kirchhoff): fluid momentum P = M_f v_c and angular
         # momentum H = I_f omega at the canopy point, with v_c its air velocity (steady wind).
@@ -453,3 +462,27 @@ def derivative_py(x: np.ndarray, u: np.ndarray, w_N: np.ndarray, p: np.ndarray) 
     x = np.ascontiguousarray(x, dtype=float)
     out = np.empty_like(x)
     return derivative(x, np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(w_N, dtype=float), p, out)
+
+
+@nb.njit(cache=True)
+def control_step(x, a, w_enu, p, dt, substeps, obs):
+    """One environment step, compiled end to end (the env's hot path).
+
+    a: (2,) actions in [-1, 1] for (left, right), mapped to brake commands (a + 1)/2 and clipped;
+    w_enu: (3,) wind [m/s] ENU, held over the step. Writes the new observation's first 15 entries
+    (ENU position, ENU velocity, quaternion, body rates, brakes) into ``obs`` (float32).
+    Returns (x_new, elapsed [s], touched_down, finite, effort = (delta_s^2 + delta_a^2) elapsed).
+    """
+    u = np.empty(2)
+    for i in range(2):
+        c = 0.5 * (a[i] + 1.0)
+        u[i] = 0.0 if c < 0.0 else (1.0 if c > 1.0 else c)
+    w = np.empty(3)
+    w[0], w[1], w[2] = w_enu[1], w_enu[0], -w_enu[2]
+    xn, elapsed, touched, finite = integrate(x, u, w, p, dt, substeps)
+    ds, da = 0.5 * (u[0] + u[1]), u[1] - u[0]
+    obs[0], obs[1], obs[2] = xn[1], xn[0], -xn[2]
+    obs[3], obs[4], obs[5] = xn[4], xn[3], -xn[5]
+    for i in range(6, 15):
+        obs[i] = xn[i]
+    return xn, elapsed, touched, finite, (ds * ds + da * da) * elapsed

@@ -146,21 +146,32 @@ class TitanWind(WindModel):
         p = self.params
         self.mean_speed = float(rng.uniform(0.0, p.max_mean_speed))
         self.direction = float(rng.uniform(0.0, 2 * math.pi))
-        self._std = np.array([p.gust_std, p.gust_std, p.gust_std_vertical])
-        self._gust = self._std * rng.standard_normal(3)
+        self._sin, self._cos = math.sin(self.direction), math.cos(self.direction)
+        self._std = (p.gust_std, p.gust_std, p.gust_std_vertical)
+        self._gust = [s * n for s, n in zip(self._std, rng.standard_normal(3))]
         self._t = 0.0
+        self._noise = np.empty((0, 3))
+        self._k = 0
 
     def velocity(self, t: float, r_enu: np.ndarray) -> np.ndarray:
         p = self.params
         dt = t - self._t
         if dt < 0:
             raise ValueError(f"TitanWind.velocity called with t = {t} before the previous call's t = {self._t}")
+        g = self._gust
         if dt > 0:
+            if self._k == len(self._noise):  # draw the white noise in blocks (same stream, fewer calls)
+                self._noise = self._rng.standard_normal((256, 3))
+                self._k = 0
             phi = math.exp(-dt / p.gust_time)
-            self._gust = phi * self._gust + self._std * math.sqrt(1 - phi * phi) * self._rng.standard_normal(3)
+            k = math.sqrt(1 - phi * phi)
+            n = self._noise[self._k]
+            s = self._std
+            g = self._gust = [phi * g[0] + k * s[0] * n[0], phi * g[1] + k * s[1] * n[1], phi * g[2] + k * s[2] * n[2]]
+            self._k += 1
             self._t = t
-        s = self.mean_speed * log_profile(r_enu[2], p.reference_height, p.roughness, p.depth)
-        return np.array([s * math.sin(self.direction), s * math.cos(self.direction), 0.0]) + self._gust
+        m = self.mean_speed * log_profile(r_enu[2], p.reference_height, p.roughness, p.depth)
+        return np.array((m * self._sin + g[0], m * self._cos + g[1], g[2]))
 
     def mean_velocity(self, r_enu: np.ndarray) -> np.ndarray:
         """The mean (gust-free) wind (3,) [m/s], ENU, at r_enu."""
