@@ -486,3 +486,71 @@ def control_step(x, a, w_enu, p, dt, substeps, obs):
     for i in range(6, 15):
         obs[i] = xn[i]
     return xn, elapsed, touched, finite, (ds * ds + da * da) * elapsed
+
+
+@nb.njit(cache=True)
+def derivative_batch(X, U, w, p):
+    """x_dot for a batch: X (N, 15), U (N, 2), wind w (3,) NED -> (N, 15)."""
+    N = X.shape[0]
+    out = np.empty((N, X.shape[1]))
+    for k in range(N):
+        derivative(X[k], U[k], w, p, out[k])
+    return out
+
+
+@nb.njit(cache=True)
+def jacobians_batch(X, U, w, p):
+    """Complex-step Jacobians for a batch: (A (N, 15, 15), B (N, 15, 2))."""
+    N, n = X.shape
+    m = U.shape[1]
+    A = np.empty((N, n, n))
+    B = np.empty((N, n, m))
+    for k in range(N):
+        a, b = jacobians(np.ascontiguousarray(X[k]), np.ascontiguousarray(U[k]), w, p)
+        A[k] = a
+        B[k] = b
+    return A, B
+
+
+@nb.njit(cache=True)
+def wind_sensitivity(x, u, w, p, dt, substeps):
+    """(x_new (15,), dx_new/dw (15, 3)): one control step without touchdown handling and its
+    sensitivity to a constant wind w (3,) NED, by complex step. Used by wind estimators."""
+    n = x.shape[0]
+    h = dt / substeps
+    xr = x.copy()
+    for _ in range(substeps):
+        xr = rk4_step(xr, u, w, p, h)
+    S = np.empty((n, 3))
+    xc0 = x.astype(np.complex128)
+    uc = u.astype(np.complex128)
+    for j in range(3):
+        wc = w.astype(np.complex128)
+        wc[j] += 1e-30j
+        xc = xc0.copy()
+        for _ in range(substeps):
+            xc = rk4_step(xc, uc, wc, p, h)
+        for i in range(n):
+            S[i, j] = xc[i].imag / 1e-30
+    return xr, S
+
+
+@nb.njit(cache=True)
+def simulate(x0, u, w, p, dt, substeps, max_steps):
+    """Fly constant commands u (2,) in constant wind w (3,) NED from x0 until touchdown or
+    ``max_steps`` control steps. Returns (times (N,), states (N, 15), touched_down)."""
+    n = x0.shape[0]
+    X = np.empty((max_steps + 1, n))
+    T = np.empty(max_steps + 1)
+    X[0] = x0
+    T[0] = 0.0
+    x = x0.copy()
+    t = 0.0
+    for k in range(max_steps):
+        x, el, touched, finite = integrate(x, u, w, p, dt, substeps)
+        t += el
+        X[k + 1] = x
+        T[k + 1] = t
+        if touched or not finite:
+            return T[:k + 2], X[:k + 2], touched
+    return T, X, False
