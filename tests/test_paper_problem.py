@@ -1,0 +1,132 @@
+"""The paper's guidance problem: Jacobians, the printed moment bounds, the feasible variant, CLI."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from guidance.paper import (
+    PRINTED_M_MIN,
+    PaperParams,
+    PaperProblem,
+    dcm_GB,
+    main,
+    moment_bound_infeasibility,
+    moment_bound_subproblem_status,
+    q_G_to_NED,
+    sensitivity_cases,
+    solve_case,
+)
+from guidance.scvx import SCvxSettings, SCvxSolver, SolveStatus, check_jacobians
+
+K_FAST = 15
+
+
+def _random_state(rng, N):
+    X = rng.normal(size=(N, 13))
+    X[:, 6:10] /= np.linalg.norm(X[:, 6:10], axis=1, keepdims=True)
+    return X, rng.normal(size=(N, 6)) * 100
+
+
+def test_analytic_jacobians_match_finite_differences():
+    rng = np.random.default_rng(0)
+    X, U = _random_state(rng, 8)
+    prob = PaperProblem(PaperParams(inertia=(50.0, 40.0, 30.0)))  # non-isotropic: gyro term
+    assert check_jacobians(prob, X, U).rel_err < 1e-7
+
+
+def test_aoa_gradient_and_frames():
+    rng = np.random.default_rng(1)
+    X, _ = _random_state(rng, 5)
+    prob = PaperProblem()
+    Gq, Gv = prob.aoa_gradients(X)
+    e = 1e-6
+    for j in range(13):
+        d = np.zeros(13)
+        d[j] = e
+        fd = (prob.aoa_value(X + d) - prob.aoa_value(X - d)) / (2 * e)
+        an = Gq[:, j - 6] if 6 <= j < 10 else (Gv[:, j - 3] if 3 <= j < 6 else 0.0)
+        assert np.allclose(fd, an, atol=1e-6)
+    # v0 at q = identity (nose East): alpha = atan(8 / 9) = 41.6 deg < 45 deg.
+    x0 = PaperParams().x0[None, :]
+    assert prob.aoa_value(x0)[0] == pytest.approx(8.0 - 9.0)
+    assert np.allclose(dcm_GB(np.array([[1.0, 0, 0, 0]]))[0], np.eye(3))
+    # Identity in G (East-South-Down) is heading East in the project's NED convention.
+    assert np.allclose(q_G_to_NED(np.array([[1.0, 0, 0, 0]]))[0],
+                       [np.sqrt(0.5), 0, 0, np.sqrt(0.5)])
+
+
+def test_printed_moment_bounds_are_infeasible():
+    p = PaperParams(M_min=PRINTED_M_MIN)
+    arg = moment_bound_infeasibility(p, K=70)
+    assert arg.infeasible
+    assert arg.min_rate_change == pytest.approx(76 / 69 * 7 * 251.7137 / 50)  # ~39 rad/s
+    assert arg.min_rate_change > 70 * arg.allowed_rate_change
+    # Clarabel agrees for the Euler/ZOH step with the lower bound linearised along any
+    # directions (three random seeds), and is feasible once the lower bound is dropped.
+    for seed in range(3):
+        assert moment_bound_subproblem_status(p, K=70, seed=seed) == "infeasible"
+    assert moment_bound_subproblem_status(replace(p, M_min=0.0), K=70) == "optimal"
+    # Inside SCvx the virtual control absorbs the contradiction: never a plan with nu ~ 0.
+    res = SCvxSolver(PaperProblem(p), SCvxSettings(K=K_FAST, hold="zoh", max_iterations=3)).solve()
+    assert res.status is not SolveStatus.CONVERGED
+    assert all(r.solver_status != "optimal" or r.virtual_control_norm > 1.0
+               for r in res.iterations)
+
+
+def test_feasible_variant_converges_and_meets_error_bars_small_K():
+    sol = solve_case(PaperParams(aoa=False), SCvxSettings(K=K_FAST, max_iterations=10))
+    assert sol.final_position_error_m <= 0.1
+    assert sol.final_velocity_error_mps <= 0.05
+    assert sol.max_constraint_violation <= 1e-6
+    assert sol.result.iterations[-1].virtual_control_norm <= 1e-9
+    # Known limitation (docs/guidance.md): the step test (1e-3) is reached only slowly.
+    assert sol.result.status in (SolveStatus.CONVERGED, SolveStatus.MAX_ITERATIONS)
+
+
+def test_with_aoa_plan_is_dynamically_feasible_small_K():
+    sol = solve_case(PaperParams(), SCvxSettings(K=K_FAST))
+    assert sol.result.status is not SolveStatus.FAILED
+    assert sol.final_position_error_m <= 0.1 and sol.final_velocity_error_mps <= 0.05
+    assert sol.max_constraint_violation <= 5e-3
+
+
+def test_sensitivity_cases_are_the_papers_13():
+    cases = sensitivity_cases(PaperParams())
+    assert len(cases) == 13
+    assert sum(1 for r, v, _ in cases if r != 1.0) == 6 and sum(1 for r, v, _ in cases if v != 1.0) == 6
+    assert cases[1][2].r0 == pytest.approx((7.2, -5.6, 146.4))
+
+
+def test_params_validation():
+    with pytest.raises(ValueError, match="F_min"):
+        PaperParams(F_min=2000.0)
+    with pytest.raises(ValueError, match="mass"):
+        PaperParams(mass=-1.0)
+
+
+def test_cli_end_to_end(tmp_path):
+    out = tmp_path / "run"
+    main(["--out", str(out), "--K", str(K_FAST), "--no-sensitivity"])
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("converged", "iterations", "virtual_control_norm", "final_position_error_m",
+                "final_velocity_error_mps", "max_constraint_violation", "solve_time_s",
+                "sensitivity"):
+        assert key in summary
+    z = np.load(out / "solution.npz")
+    assert z["t"].shape == (K_FAST,) and z["r_I"].shape == (K_FAST, 3)
+    assert z["q"].shape == (K_FAST, 4) and z["F_I"].shape == (K_FAST, 3)
+    assert (out / "fig09_quaternion.png").exists() and (out / "scvx_convergence.png").exists()
+
+
+@pytest.mark.slow
+def test_full_K_nominal_and_13_cases(tmp_path):
+    main(["--out", str(tmp_path), "--no-plots"])
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert len(summary["sensitivity"]) == 13
+    for e in summary["sensitivity"]:
+        assert e["final_position_error_m"] <= 0.1 and e["final_velocity_error_mps"] <= 0.05
+        assert e["converged"], e  # fails today: see docs/guidance.md, "Results"
