@@ -1,7 +1,8 @@
 """Wall time of full SCvx plans and the overhead above Clarabel's reported solve time.
 
-Run: python benchmarks/scvx_speed.py [--repeats 5] [--K 70]
-One function per problem (add the parafoil problem as another ``bench_*`` function).
+Run: python benchmarks/scvx_speed.py [--repeats 5] [--K 70] [--sections paper ...]
+One function per problem, registered in ``SECTIONS`` (name -> callable(K, repeats)); the parafoil
+problem's ``parafoil_section`` goes in there as "parafoil".
 """
 
 from __future__ import annotations
@@ -44,14 +45,20 @@ def bench_paper(K: int, repeats: int) -> None:
               flush=True)
 
 
+#: Benchmark sections, run in this order; each takes (K, repeats) and prints its own lines.
+SECTIONS = {"paper": bench_paper}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--K", type=int, default=70)
+    ap.add_argument("--K", type=int, default=70, help="nodes for the paper problem")
+    ap.add_argument("--sections", nargs="+", choices=sorted(SECTIONS), default=list(SECTIONS))
     a = ap.parse_args()
     print(f"machine: {platform.platform()} | {platform.processor() or platform.machine()} | "
           f"{os.cpu_count()} cores | python {platform.python_version()}")
-    bench_paper(a.K, a.repeats)
+    for name in a.sections:
+        SECTIONS[name](a.K, a.repeats)
 
 
 if __name__ == "__main__":

@@ -66,8 +66,8 @@ class PaperParams:
         here is the documented feasible variant M_min = 0 (use :data:`PRINTED_M_MIN` for the
         printed value).
     aoa: include the angle-of-attack bound (eq. 37, body reading, linearised).
-    moment_cost_ref: M_ref [N m] in the cost sum ||F||^2/F_max^2 + ||M||^2/M_ref^2; the default
-        F_max weighs N and N m alike, as the appendix's sum ||F||^2 + ||M||^2 does.
+    moment_cost_ref: M_ref [N m] in the cost sum_k ||F_k||^2/F_max^2 + ||M_k||^2/M_ref^2; the
+        default is M_max, so each node's cost is O(1) (docs/guidance.md, "Cost scaling").
     """
 
     g: float = 1.352
@@ -85,7 +85,7 @@ class PaperParams:
     M_min: float = 0.0
     M_max: float = 7 * 1121.5
     aoa: bool = True
-    moment_cost_ref: float = 1121.5
+    moment_cost_ref: float = 7 * 1121.5
 
     def __post_init__(self) -> None:
         for name in ("g", "mass", "t_f", "F_max", "M_max", "omega_max", "moment_cost_ref"):
@@ -291,11 +291,12 @@ class PaperProblem:
         return cons
 
     def cost(self, x, u, sigma, data: Mapping[str, Any]):
-        """sum_k ||F_k||^2 / F_max^2 + ||M_k||^2 / M_ref^2, over K (appendix B's cost for M_ref = F_max)."""
-        K = u.shape[0]
+        """sum_k ||F_k||^2 / F_max^2 + ||M_k||^2 / M_ref^2: appendix B's sum ||F||^2 + ||M||^2 with
+        each term normalised by its bound, O(1) per node, so that Table 3's w_v and w_Delta are
+        weights relative to it (docs/guidance.md, "Cost scaling")."""
         p = self.params
         return (cp.sum_squares(u[:, 0:3]) / p.F_max ** 2
-                + cp.sum_squares(u[:, 3:6]) / p.moment_cost_ref ** 2) / K
+                + cp.sum_squares(u[:, 3:6]) / p.moment_cost_ref ** 2)
 
     # ---- checks on a solution -----------------------------------------------------------------
     def constraint_violations(self, X: np.ndarray, U: np.ndarray) -> dict[str, float]:

@@ -305,7 +305,7 @@ class _Subproblem:
     xh: cp.Variable
     uh: cp.Variable
     sh: cp.Variable | None
-    nu: cp.Variable
+    nu: cp.Variable  # w_v * nu (see _formulate)
     cost: cp.Expression
     params: dict[str, cp.Parameter] = field(default_factory=dict)
     data_params: dict[str, cp.Parameter] = field(default_factory=dict)
@@ -369,7 +369,11 @@ class SCvxSolver:
             terms += [cp.multiply(model[f"Bp{j}"], uh[1:, j:j + 1]) for j in range(m)]
         if sh is not None:
             terms.append(model["S"] * sh)
-        rhs = cp.sum(terms) + model["w"] + nu
+        # The variable is nuh = w_v nu: the objective carries ||nuh||_1 (weight 1) and the dynamics
+        # nuh / w_v. Written as w_v ||nu||_1, the 1e5 weight sits in Clarabel's cost vector, whose
+        # norm scales its dual-residual test, and the subproblems came back ~1e-2 inaccurate in flat
+        # directions (steps never fell below Delta_tol; docs/guidance.md, "Virtual control").
+        rhs = cp.sum(terms) + model["w"] + nu / st.w_v
         cons = [xh[1:] == rhs]
 
         x = xh @ np.diag(self._sx) + self._cx[None, :]
@@ -380,7 +384,7 @@ class SCvxSolver:
 
         dx = xh - ref["xh"]
         du = uh - ref["uh"]
-        objective = cost + st.w_v * cp.sum(cp.abs(nu))
+        objective = cost + cp.sum(cp.abs(nu))
         if st.trust_region == "penalized":
             tr = cp.sum_squares(dx) + cp.sum_squares(du)
             if sh is not None:
@@ -517,7 +521,7 @@ class SCvxSolver:
             Xn = sub.xh.value * self._sx + self._cx
             Un = sub.uh.value * self._su + self._cu
             sn = float(sub.sh.value) * self._ss + self._cs if sub.sh is not None else sigma
-            nu_norm = float(np.sum(np.abs(sub.nu.value)))
+            nu_norm = float(np.sum(np.abs(sub.nu.value))) / st.w_v
             dz = np.hstack([sub.xh.value - Xh, sub.uh.value - Uh])
             step = float(np.max(np.linalg.norm(dz, axis=1)))
             if sub.sh is not None:

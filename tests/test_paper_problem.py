@@ -83,11 +83,15 @@ def test_feasible_variant_converges_and_meets_error_bars_small_K():
     assert sol.final_velocity_error_mps <= 0.05
     assert sol.max_constraint_violation <= 1e-6
     assert sol.result.iterations[-1].virtual_control_norm <= 1e-9
-    # Known limitation (docs/guidance.md): the step test (1e-3) is reached only slowly.
-    assert sol.result.status in (SolveStatus.CONVERGED, SolveStatus.MAX_ITERATIONS)
+    # With the O(1)-per-node cost and the rescaled virtual control (docs/guidance.md) Table 3's
+    # settings converge: 4 iterations measured at K = 15.
+    assert sol.result.status is SolveStatus.CONVERGED
+    assert len(sol.result.iterations) <= 6
 
 
 def test_with_aoa_plan_is_dynamically_feasible_small_K():
+    # Not asserted: convergence. With the AoA bound the attitude is nearly free and the step test
+    # is not reached in 10 iterations (docs/guidance.md, "Results").
     sol = solve_case(PaperParams(), SCvxSettings(K=K_FAST))
     assert sol.result.status is not SolveStatus.FAILED
     assert sol.final_position_error_m <= 0.1 and sol.final_velocity_error_mps <= 0.05
@@ -129,4 +133,5 @@ def test_full_K_nominal_and_13_cases(tmp_path):
     assert len(summary["sensitivity"]) == 13
     for e in summary["sensitivity"]:
         assert e["final_position_error_m"] <= 0.1 and e["final_velocity_error_mps"] <= 0.05
-        assert e["converged"], e  # fails today: see docs/guidance.md, "Results"
+        assert e["max_constraint_violation"] <= 1e-3, e
+        assert e["converged"], e  # fails today (AoA cases): see docs/guidance.md, "Results"

@@ -1,0 +1,259 @@
+"""The SCvx expert: receding-horizon SCvx guidance of TitanParafoil-v0 from the observation alone.
+
+At the first step of an episode it plans a trajectory to touchdown with SCvx on the environment's
+own 6DoF dynamics (``guidance.parafoil``); then it re-plans every ``replan_interval`` seconds of
+flight, warm-started from its last plan, until ``min_time_to_go`` before the planned touchdown.
+Between re-plans it flies the plan's brake commands (first-order hold, sampled at mid-step) plus a
+time-varying LQR correction computed from the plan's own linearisation.
+
+The wind is not observed. The expert estimates it with a Kalman filter on a random-walk wind
+state: each step it predicts the observed state from the previous one with the known model and its
+current wind estimate, and corrects the estimate from the innovation through the sensitivity of
+the one-step flow to the wind (complex step). Model parameters are read from the environment (they
+are known to the designer); the wind model never is.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from guidance.parafoil import ParafoilGuidanceSettings, ParafoilPlanner, Plan
+from guidance.scvx import SCvxSettings
+from titan_env.core.dynamics import wind_sensitivity
+from titan_env.core.params import _check
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ExpertSettings:
+    """SCvx expert settings.
+
+    replan_interval: seconds of flight between re-plans [s]; None plans once per episode.
+    final_replan_interval: the re-plan interval [s] once the plan has less than ``final_phase``
+        seconds to go (late re-plans are short and cheap, and correct the last gusts).
+    min_time_to_go: no re-plan when the last plan's remaining time is below this [s].
+    wind_prior_std: prior standard deviation of each wind component [m/s].
+    wind_walk_std: random-walk intensity of the wind state [m/s per sqrt(s)].
+    measurement_std: (position [m], velocity [m/s], rates [rad/s]) noise of the observation
+        (float32 rounding and the unmodelled change of the wind within a step).
+    lqr: track the plan with time-varying LQR between re-plans (else feed-forward only).
+    replan_iterations: SCvx iteration cap of a warm-started re-plan (the first plan of an episode
+        gets the SCvx settings' own cap); a re-plan that has not converged by then is still flown
+        when its virtual control is negligible, i.e. it is dynamically feasible.
+    """
+
+    replan_interval: float | None = 3.0
+    final_replan_interval: float = 1.0
+    final_phase: float = 12.0
+    min_time_to_go: float = 1.0
+    wind_prior_std: float = 1.0
+    wind_walk_std: float = 0.1
+    measurement_std: tuple = (1e-4, 1e-4, 1e-4)
+    lqr: bool = True
+    replan_iterations: int = 5
+
+    def __post_init__(self) -> None:
+        if self.replan_interval is not None:
+            _check(self, "replan_interval", 0.05, 1e4)
+        _check(self, "min_time_to_go", 0.0, 1e4)
+        _check(self, "final_replan_interval", 0.05, 1e4)
+        _check(self, "final_phase", 0.0, 1e4)
+        _check(self, "wind_prior_std", 0.0, 100.0, lo_open=True)
+        _check(self, "wind_walk_std", 0.0, 100.0)
+        if len(self.measurement_std) != 3 or not all(s > 0 for s in self.measurement_std):
+            raise ValueError(f"ExpertSettings.measurement_std = {self.measurement_std!r}; "
+                             "allowed: three positive numbers (position, velocity, rates)")
+
+
+def obs_to_state(obs: np.ndarray) -> np.ndarray:
+    """The simulator state (15,) NED/FRD from an observation (ENU position and velocity)."""
+    o = np.asarray(obs, dtype=np.float64)
+    x = np.empty(15)
+    x[0:3] = (o[1], o[0], -o[2])
+    x[3:6] = (o[4], o[3], -o[5])
+    x[6:10] = o[6:10] / np.linalg.norm(o[6:10])
+    x[10:15] = o[10:15]
+    return x
+
+
+class WindEstimator:
+    """Kalman filter on a constant-in-time, random-walk wind w (3,) NED."""
+
+    _rows = np.r_[0:6, 10:13]
+
+    def __init__(self, settings: ExpertSettings) -> None:
+        self.s = settings
+        self.w = np.zeros(3)
+        self.P = np.eye(3) * settings.wind_prior_std**2
+        sp, sv, sr = settings.measurement_std
+        self.R = np.diag([sp**2] * 3 + [sv**2] * 3 + [sr**2] * 3)
+
+    def update(self, x_prev, u_prev, x_obs, p, dt, substeps) -> None:
+        self.P = self.P + np.eye(3) * self.s.wind_walk_std**2 * dt
+        x_pred, S = wind_sensitivity(x_prev, u_prev, self.w, p, dt, substeps)
+        H = S[self._rows]
+        y = (x_obs - x_pred)[self._rows]
+        Sy = H @ self.P @ H.T + self.R
+        K = np.linalg.solve(Sy, H @ self.P).T
+        self.w = self.w + K @ y
+        self.P = (np.eye(3) - K @ H) @ self.P
+
+
+class _Episode:
+    """Per-environment state of the expert within one episode."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+        self.plan: Plan | None = None
+        self.plan_t0 = 0.0
+        self.next_replan = math.inf
+        self.gains: np.ndarray | None = None
+        self.x = None
+        self.u = None
+        self.wind: WindEstimator | None = None
+        self.stats = {"plans": 0, "plan_failures": 0, "planner_time": 0.0, "planner_time_max_s": 0.0}
+
+
+class SCvxExpert:
+    """Closed-loop SCvx guidance with SB3's ``predict`` interface (see the module docstring).
+
+    ``env``: a TitanParafoil env (wrapped or not), read for the model parameters and the control
+    step. ``predict`` takes one observation (15,) or a batch (k, 15) (one independent episode per
+    row); a new episode starts when ``episode_start`` is true for it or after ``reset()``.
+    ``last_episode_stats`` holds planner counts and times of the latest episode (row 0).
+    """
+
+    def __init__(self, env, settings: ExpertSettings | None = None,
+                 guidance: ParafoilGuidanceSettings | None = None, scvx: SCvxSettings | None = None) -> None:
+        self.env = env
+        self.settings = settings or ExpertSettings()
+        self._guidance = guidance
+        self._scvx = scvx
+        self._planner: ParafoilPlanner | None = None
+        self._planner_key = None
+        self._episodes: list[_Episode] = []
+        self._fresh = True
+
+    # -- SB3-style interface -------------------------------------------------------------------
+    def reset(self) -> None:
+        self._fresh = True
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        batch = obs[None] if single else obs
+        n = batch.shape[0]
+        starts = np.ones(n, bool) if episode_start is None else np.broadcast_to(np.asarray(episode_start, bool), (n,))
+        if len(self._episodes) != n:
+            self._episodes = [_Episode() for _ in range(n)]
+            self._fresh = True
+        actions = np.empty((n, 2), np.float32)
+        for i in range(n):
+            new = self._fresh or bool(starts[i]) and (episode_start is not None)
+            actions[i] = self._act(i, batch[i], new)
+        self._fresh = False
+        return (actions[0] if single else actions), state
+
+    @property
+    def last_episode_stats(self) -> dict:
+        return dict(self._episodes[0].stats) if self._episodes else {}
+
+    # -- internals ---------------------------------------------------------------------------------
+    def _base(self):
+        env = self.env
+        return env.unwrapped if hasattr(env, "unwrapped") else env
+
+    def _get_planner(self) -> ParafoilPlanner:
+        model = self._base().model
+        key = model.p.tobytes()
+        if self._planner is None or key != self._planner_key:
+            self._planner = ParafoilPlanner(model, self._guidance, self._scvx)
+            self._planner_key = key
+        return self._planner
+
+    def _plan(self, ep: _Episode, x: np.ndarray, warm: bool) -> None:
+        planner = self._get_planner()
+        t0 = time.perf_counter()
+        try:
+            plan = planner.plan(x, ep.wind.w, warm=ep.plan if warm else None, elapsed=ep.t - ep.plan_t0,
+                                max_iterations=self.settings.replan_iterations if warm else None)
+            rec = plan.result.iterations[-1] if plan.result.iterations else None
+            ok = (plan.result.status.value != "failed" and np.all(np.isfinite(plan.U)) and rec is not None
+                  and rec.virtual_control_norm < 1e-6)
+        except Exception as exc:  # a failed plan must not crash the flight
+            logger.warning("SCvx expert: planning at t = %.1f s raised %r; keeping the last plan", ep.t, exc)
+            plan, ok = None, False
+        dt = time.perf_counter() - t0
+        ep.stats["plans"] += 1
+        ep.stats["planner_time"] += dt
+        ep.stats["planner_time_max_s"] = max(ep.stats["planner_time_max_s"], dt)
+        if not ok:
+            ep.next_replan = ep.t + self._interval(ep.plan.t_f - (ep.t - ep.plan_t0) if ep.plan else math.inf)
+            ep.stats["plan_failures"] += 1
+            if plan is not None:
+                logger.warning("SCvx expert: plan at t = %.1f s failed (%s); keeping the last plan",
+                               ep.t, plan.result.message)
+            if ep.plan is None:
+                raise RuntimeError(f"SCvx expert: the first plan failed at t = {ep.t:.1f} s")
+            return
+        ep.plan, ep.plan_t0, ep.next_replan = plan, ep.t, ep.t + self._interval(plan.t_f)
+        ep.gains = self._lqr_gains(plan) if self.settings.lqr else None
+
+    def _interval(self, time_to_go: float) -> float:
+        s = self.settings
+        if s.replan_interval is None:
+            return math.inf
+        return s.final_replan_interval if time_to_go < s.final_phase else s.replan_interval
+
+    def _lqr_gains(self, plan: Plan) -> np.ndarray:
+        """Discrete time-varying LQR gains (K-1, 2, 15) on the plan's node-to-node linearisation."""
+        from guidance.discretize import discretize
+
+        pr = self._planner.problem
+        d = discretize(pr.dynamics, pr.jacobians, plan.X, plan.U, plan.t_f, hold="zoh",
+                       free_final_time=False, substeps=self._planner.solver.settings.rk4_substeps)
+        Q = np.diag([1.0 / 25] * 3 + [1.0] * 3 + [0.0] * 4 + [1.0] * 3 + [0.0] * 2)
+        R = np.eye(2) * 4.0
+        P = Q.copy()
+        n = d.A.shape[0]
+        gains = np.empty((n, 2, 15))
+        for k in range(n - 1, -1, -1):
+            A, B = d.A[k], d.Bm[k]
+            G = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+            gains[k] = G
+            P = Q + A.T @ P @ (A - B @ G)
+            P = 0.5 * (P + P.T)
+        return gains
+
+    def _act(self, i: int, obs: np.ndarray, new: bool) -> np.ndarray:
+        ep = self._episodes[i]
+        base = self._base()
+        dt, nsub = base.config.integrator.dt, base.config.integrator.substeps
+        x = obs_to_state(obs)
+        s = self.settings
+        if new:
+            ep.__init__()
+            ep.wind = WindEstimator(s)
+            self._plan(ep, x, warm=False)
+        else:
+            ep.wind.update(ep.x, ep.u, x, base.model.p, dt, nsub)
+            ep.t += dt
+            since = ep.t - ep.plan_t0
+            if ep.t >= ep.next_replan - 1e-9 and ep.plan.t_f - since > s.min_time_to_go:
+                self._plan(ep, x, warm=True)
+        plan = ep.plan
+        tp = ep.t - ep.plan_t0
+        u = plan.control(tp + 0.5 * dt)
+        if ep.gains is not None and tp < plan.t_f:
+            k = min(int(tp / plan.t_f * (len(plan.t) - 1)), len(ep.gains) - 1)
+            dx = x - plan.state(tp)
+            u = u - ep.gains[k] @ dx
+        u = np.clip(u, 0.0, 1.0)
+        ep.x, ep.u = x, u
+        return (2.0 * u - 1.0).astype(np.float32)

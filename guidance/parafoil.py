@@ -1,0 +1,332 @@
+"""SCvx guidance of the simulated parafoil on the environment's own 6DoF dynamics.
+
+The states are the simulator's 15 (NED position and velocity, quaternion, body rates, actual
+brake deflections; ``titan_env.core.dynamics``) and the controls are the two brake commands, so
+the plan is flown by the same equations that were linearised: ``ParafoilProblem.dynamics`` *is*
+``titan_env.core.dynamics.derivative`` (batch form) and its Jacobians are that function's complex-
+step derivatives. The final time is free (time dilation): touchdown is the node where the altitude
+reaches 0. See docs/guidance.md, "Parafoil guidance", for the formulation and its deviations.
+
+Convex subproblem (physical units, NED; K nodes, k = 0..K-1):
+
+    min  w_miss ||r_xy,K-1||_2 + w_u dt_nom sum_k (ds_k^2 + da_k^2) + w_d dt_nom sum_k ||r_xy,k||^2
+         + w_head (|n_perp . v_xy,K-1| + max(0, n_wind . v_xy,K-1))
+    s.t. x_0 = x(now),  h_K-1 = 0                                   (touchdown at the last node)
+         + w_gs sum_k max(0, tan(gamma_gs) (||r_xy,k|| - r_apex) - h_k)  (glide slope, eq. 34)
+         ||(q1, q2)_k|| <= sin(theta_max / 2)                        (tilt, eq. 36, body z vs down)
+         ||omega_k|| <= omega_max                                    (eq. 38)
+         alpha(x_ref,k) + grad alpha . (x_k - x_ref,k) <= alpha_max  (eq. 37, linearised)
+         0 <= u_k <= 1,  |u_k+1 - u_k| <= rate_max sigma / (K - 1)   (brake range and rate)
+         sigma_min <= sigma <= sigma_max
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import cvxpy as cp
+import numba as nb
+import numpy as np
+
+from titan_env.core.dynamics import (Model, aero_loads, derivative_batch, integrate, jacobians_batch,
+                                     simulate)
+from titan_env.core.params import _check
+
+from .scvx import Scaling, SCvxResult, SCvxSettings, SCvxSolver
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ParafoilGuidanceSettings:
+    """Parafoil guidance problem settings (SI, radians).
+
+    glide_slope: gamma_gs [rad] (Table 3: 20 deg); cone_apex_radius: radius [m] of the cone at
+    ground level, so that the cone bounds the approach without forcing a zero miss by itself.
+    tilt_max: theta_max [rad] (Table 3: 90 deg); omega_max: [rad/s] (Table 3: 30 deg/s);
+    alpha_max: canopy angle of attack bound [rad] (Table 3: 45 deg).
+    brake_rate_max: brake command rate bound [1/s] (full travel in 1/rate seconds).
+    w_miss [1/m], w_effort [1/s], w_heading [s/m], w_glide_slope [1/m] (exact penalty on the
+    glide-slope violation, summed over nodes), w_distance [1/(m^2 s)] (running squared horizontal
+    distance from the target, smooth so that SCvx converges fast): cost weights; heading_min_wind, heading_full_wind: the into-the-wind
+    touchdown term is off below the first estimated wind speed [m/s] and ramps up to w_heading at
+    the second (a weak wind's direction is noise).
+    nominal_dt: node spacing [s] used for the effort weight (the flight's dt is sigma/(K-1)).
+    sigma_min, sigma_max: bounds on the time to touchdown [s].
+    """
+
+    glide_slope: float = math.radians(20.0)
+    cone_apex_radius: float = 10.0
+    tilt_max: float = math.radians(90.0)
+    omega_max: float = math.radians(30.0)
+    alpha_max: float = math.radians(45.0)
+    brake_rate_max: float = 1.0
+    w_miss: float = 1.0
+    w_effort: float = 0.01
+    w_heading: float = 1.0
+    w_glide_slope: float = 100.0
+    w_distance: float = 0.0
+    heading_min_wind: float = 0.2
+    heading_full_wind: float = 1.0
+    nominal_dt: float = 1.0
+    sigma_min: float = 0.5
+    sigma_max: float = 400.0
+
+    def __post_init__(self) -> None:
+        _check(self, "glide_slope", 0.0, math.pi / 2, hi_open=True)
+        _check(self, "cone_apex_radius", 0.0, 1e4)
+        _check(self, "tilt_max", 0.0, math.pi, lo_open=True)
+        _check(self, "omega_max", 0.0, 10.0, lo_open=True)
+        _check(self, "alpha_max", 0.0, math.pi / 2, lo_open=True)
+        _check(self, "brake_rate_max", 0.0, 1e3, lo_open=True)
+        for name in ("w_miss", "w_effort", "w_heading", "w_glide_slope", "w_distance", "heading_min_wind"):
+            _check(self, name, 0.0, 1e6)
+        _check(self, "heading_full_wind", self.heading_min_wind, 1e3, lo_open=True)
+        _check(self, "nominal_dt", 1e-3, 100.0)
+        _check(self, "sigma_min", 1e-3, 1e4)
+        _check(self, "sigma_max", self.sigma_min, 1e5)
+
+
+@nb.njit(cache=True)
+def _alpha_and_gradient(X, w, p):
+    """Canopy angle of attack (K,) and its gradient w.r.t. the state (K, 15), complex step."""
+    K, n = X.shape
+    a = np.empty(K)
+    g = np.empty((K, n))
+    for k in range(K):
+        _, _, al, _, _ = aero_loads(X[k], w, p)
+        a[k] = al
+        xc = X[k].astype(np.complex128)
+        for j in range(n):
+            xc[j] += 1e-30j
+            _, _, ac, _, _ = aero_loads(xc, w, p)
+            g[k, j] = ac.imag / 1e-30
+            xc[j] = X[k, j]
+    return a, g
+
+
+def brakes_from(ds: float, da: float) -> np.ndarray:
+    """Brake commands (left, right) for symmetric ds and asymmetric da (eqs. 9-10), in [0, 1]."""
+    return np.clip(np.array([ds - 0.5 * da, ds + 0.5 * da]), 0.0, 1.0)
+
+
+def resample(T: np.ndarray, X: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Linear interpolation of a state history X (N, n) at times t, quaternion renormalised."""
+    out = np.column_stack([np.interp(t, T, X[:, i]) for i in range(X.shape[1])])
+    out[:, 6:10] /= np.linalg.norm(out[:, 6:10], axis=1, keepdims=True)
+    return out
+
+
+class ParafoilProblem:
+    """The SCvx problem of landing the simulated parafoil (see the module docstring).
+
+    ``x0`` (15,) and ``wind_N`` (3,) are the current state and the wind estimate the plan assumes
+    (NED); set them before each solve. They enter the cvxpy problem as parameters, so a re-plan
+    reuses the compiled problem.
+    """
+
+    n_x = 15
+    n_u = 2
+    free_final_time = True
+
+    def __init__(self, model: Model, x0: np.ndarray, wind_N: np.ndarray | None = None,
+                 settings: ParafoilGuidanceSettings | None = None) -> None:
+        self.model = model
+        self.settings = settings or ParafoilGuidanceSettings()
+        self.x0 = np.asarray(x0, dtype=float).copy()
+        self.wind_N = np.zeros(3) if wind_N is None else np.asarray(wind_N, dtype=float).copy()
+
+    # -- dynamics: the simulator's own --------------------------------------------------------
+    def dynamics(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        return derivative_batch(np.ascontiguousarray(X), np.ascontiguousarray(U), self.wind_N, self.model.p)
+
+    def jacobians(self, X: np.ndarray, U: np.ndarray):
+        return jacobians_batch(np.ascontiguousarray(X), np.ascontiguousarray(U), self.wind_N, self.model.p)
+
+    def scaling(self) -> Scaling:
+        x_scale = np.array([50.0] * 3 + [5.0] * 3 + [1.0] * 4 + [0.2] * 3 + [1.0] * 2)
+        return Scaling(x_scale=x_scale, x_offset=np.zeros(15), u_scale=np.ones(2), u_offset=np.zeros(2),
+                       sigma_scale=50.0, sigma_offset=0.0)
+
+    # -- initial guess: the best constant-brake glide -------------------------------------------
+    def initial_guess(self, K: int) -> tuple[np.ndarray, np.ndarray, float]:
+        """Searches constant brake settings (ds, da) for the touchdown closest to the target, then
+        samples that flight at K nodes. Cheap (compiled rollouts at 0.5 s steps)."""
+        p, w = self.model.p, self.wind_N
+        best = None
+        for ds in (0.0, 0.5, 1.0):
+            for da in np.linspace(-1.0, 1.0, 13):
+                u = brakes_from(ds, da)
+                # 0.05 s RK4 steps: the fastest body mode (|lambda| ~ 20 1/s at the paper's fast
+                # start) needs h |lambda| < 2.8 for RK4 stability.
+                T, X, touched = simulate(self.x0, u, w, p, 0.5, 10, 1200)
+                miss = math.hypot(X[-1, 0], X[-1, 1]) if touched else math.inf
+                if best is None or miss < best[0]:
+                    best = (miss, u, T, X)
+        miss, u, T, X = best
+        if not math.isfinite(miss):
+            raise RuntimeError(f"no constant-brake glide from {self.x0[:3]} reaches the ground in 600 s")
+        t = np.linspace(0.0, T[-1], K)
+        return resample(T, X, t), np.tile(u, (K, 1)), float(T[-1])
+
+    # -- convex pieces -----------------------------------------------------------------------------
+    def reference_data(self, X: np.ndarray, U: np.ndarray, sigma: float) -> dict[str, np.ndarray]:
+        alpha, grad = _alpha_and_gradient(np.ascontiguousarray(X), self.wind_N, self.model.p)
+        w = self.wind_N[:2]
+        speed = float(np.hypot(*w))
+        s = self.settings
+        if speed > s.heading_min_wind:
+            # ramps in between heading_min_wind and heading_full_wind: into a weak wind of
+            # uncertain direction the heading is worth little against the miss distance
+            n = w / speed
+            k = s.w_heading * min(1.0, (speed - s.heading_min_wind) / (s.heading_full_wind - s.heading_min_wind))
+            cross, up = k * np.array([-n[1], n[0]]), k * n
+        else:
+            cross, up = np.zeros(2), np.zeros(2)
+        return {
+            "x0": self.x0,
+            "alpha_grad": grad,
+            "alpha_off": alpha - np.sum(grad * X, axis=1),
+            "cross_dir": cross,
+            "wind_dir": up,
+        }
+
+    def constraints(self, x, u, sigma, data: Mapping[str, Any]) -> list:
+        s = self.settings
+        K = x.shape[0]
+        # Path constraints hold from node 1 on: node 0 is the measured state, which a gust may have
+        # pushed over a bound; the glide slope is an exact L1 penalty (``cost``) for the same reason.
+        xs = x[1:]
+        cons = [
+            x[0, :] == data["x0"],
+            x[K - 1, 2] == 0.0,
+            cp.norm(xs[:, 7:9], 2, axis=1) <= math.sin(s.tilt_max / 2.0),  # eq. 36: 1-2(q1^2+q2^2) >= cos
+            cp.norm(xs[:, 10:13], 2, axis=1) <= s.omega_max,  # eq. 38
+            data["alpha_off"][1:] + cp.sum(cp.multiply(data["alpha_grad"][1:], xs), axis=1) <= s.alpha_max,
+            u >= 0.0,
+            u <= 1.0,
+            cp.abs(u[1:] - u[:-1]) <= s.brake_rate_max / (K - 1) * sigma,
+            sigma >= s.sigma_min,
+            sigma <= s.sigma_max,
+        ]
+        return cons
+
+    def cost(self, x, u, sigma, data: Mapping[str, Any]):
+        s = self.settings
+        K = x.shape[0]
+        ds = 0.5 * (u[:, 0] + u[:, 1])
+        da = u[:, 1] - u[:, 0]
+        v_f = x[K - 1, 3:5]
+        # eq. 34 as an exact penalty: tan(gamma) (||r_xy|| - r_apex) - h <= 0
+        cone = cp.sum(cp.pos(math.tan(s.glide_slope) * (cp.norm(x[1:, 0:2], 2, axis=1) - s.cone_apex_radius)
+                             + x[1:, 2]))
+        # running distance from the target: keeps the energy-burning loiter close to it, a margin
+        # against the wind the plan cannot know
+        dist = cp.sum_squares(x[1:, 0:2])
+        return (s.w_miss * cp.norm(x[K - 1, 0:2], 2) + s.w_glide_slope * cone
+                + s.w_distance * s.nominal_dt * dist
+                + s.w_effort * s.nominal_dt * (cp.sum_squares(ds) + cp.sum_squares(da))
+                + cp.abs(data["cross_dir"] @ v_f) + cp.pos(data["wind_dir"] @ v_f))
+
+
+def cost_terms(problem: ParafoilProblem, X: np.ndarray, U: np.ndarray) -> dict[str, float]:
+    """The plan cost's terms evaluated on a trajectory (diagnostics and reports)."""
+    s = problem.settings
+    d = problem.reference_data(X, U, 0.0)
+    ds, da = 0.5 * (U[:, 0] + U[:, 1]), U[:, 1] - U[:, 0]
+    r = np.linalg.norm(X[:, 0:2], axis=1)
+    cone = np.maximum(0.0, math.tan(s.glide_slope) * (r[1:] - s.cone_apex_radius) + X[1:, 2])
+    v_f = X[-1, 3:5]
+    return {"miss": s.w_miss * r[-1], "effort": s.w_effort * s.nominal_dt * float(ds @ ds + da @ da),
+            "glide_slope": s.w_glide_slope * float(cone.sum()), "distance": s.w_distance * s.nominal_dt * float(r[1:] @ r[1:]),
+            "heading": float(abs(d["cross_dir"] @ v_f) + max(0.0, d["wind_dir"] @ v_f))}
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A solved plan: node times t (K,) [s from the plan's start], states X (K, 15), commands
+    U (K, 2) (first-order hold between nodes), and the SCvx result."""
+
+    t: np.ndarray
+    X: np.ndarray
+    U: np.ndarray
+    result: SCvxResult
+
+    @property
+    def t_f(self) -> float:
+        return float(self.t[-1])
+
+    def control(self, t: float) -> np.ndarray:
+        """Commanded brakes at time t [s] since the plan's start (held at the ends)."""
+        return np.array([np.interp(t, self.t, self.U[:, 0]), np.interp(t, self.t, self.U[:, 1])])
+
+    def state(self, t: float) -> np.ndarray:
+        return resample(self.t, self.X, np.array([t]))[0]
+
+    def shifted(self, dt: float, K: int) -> tuple[np.ndarray, np.ndarray, float]:
+        """Warm start for a re-plan ``dt`` seconds later: the rest of this plan on K nodes."""
+        t_go = max(self.t_f - dt, 1e-3)
+        t = dt + np.linspace(0.0, t_go, K)
+        U = np.column_stack([np.interp(t, self.t, self.U[:, j]) for j in range(2)])
+        return resample(self.t, self.X, t), U, t_go
+
+
+def propagate(model: Model, x0: np.ndarray, plan: Plan, wind_N: np.ndarray, dt: float = 0.1,
+              substeps: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """Fly the plan's commands open loop on the nonlinear dynamics (commands sampled every dt as
+    the environment does). Returns (times (N,), states (N, 15)), ending at touchdown."""
+    x = np.asarray(x0, dtype=float).copy()
+    T, X = [0.0], [x.copy()]
+    t = 0.0
+    for _ in range(int(plan.t_f / dt) + 200):
+        x, el, touched, finite = integrate(x, plan.control(t), wind_N, model.p, dt, substeps)
+        t += el
+        T.append(t)
+        X.append(x.copy())
+        if touched or not finite:
+            break
+    return np.array(T), np.array(X)
+
+
+class ParafoilPlanner:
+    """Plans (and re-plans) with SCvx on :class:`ParafoilProblem`. The cvxpy problem is compiled on
+    the first plan and reused for every re-plan."""
+
+    #: RK4 steps of the discretization satisfy h * rho(df/dx) <= stability_margin along the
+    #: guess (RK4's real stability limit is 2.785); the fastest body mode, roll subsidence, has
+    #: |lambda| ~ 20 1/s at the paper's fast start and ~ 9 1/s in the trim glide.
+    stability_margin = 2.0
+    max_substep = 0.5
+
+    def __init__(self, model: Model, settings: ParafoilGuidanceSettings | None = None,
+                 scvx: SCvxSettings | None = None) -> None:
+        self.problem = ParafoilProblem(model, np.zeros(15), None, settings)
+        self.scvx = scvx or SCvxSettings(K=20, max_iterations=10, build="parametric")
+        self.solver = SCvxSolver(self.problem, self.scvx)
+
+    def plan(self, x0: np.ndarray, wind_N: np.ndarray, warm: Plan | None = None, elapsed: float = 0.0,
+             max_iterations: int | None = None) -> Plan:
+        """A plan from state x0 (15,) in wind wind_N (3,) NED; warm-started from ``warm`` shifted by
+        ``elapsed`` seconds when given, else from the constant-brake search."""
+        self.problem.x0 = np.asarray(x0, dtype=float).copy()
+        self.problem.wind_N = np.asarray(wind_N, dtype=float).copy()
+        K = self.scvx.K
+        if warm is not None:
+            X, U, sigma = warm.shifted(elapsed, K)
+            X[0] = self.problem.x0
+        else:
+            X, U, sigma = self.problem.initial_guess(K)
+        # RK4 substeps per interval from the guess's fastest mode and node spacing.
+        A, _ = self.problem.jacobians(X, U)
+        rho = float(np.max(np.abs(np.linalg.eigvals(A))))
+        h = min(self.max_substep, self.stability_margin / max(rho, 1e-6))
+        substeps = max(2, math.ceil(1.2 * sigma / (K - 1) / h))
+        self.solver.settings = dataclasses.replace(
+            self.scvx, rk4_substeps=substeps, max_iterations=max_iterations or self.scvx.max_iterations)
+        result = self.solver.solve((X, U, sigma))
+        t = np.linspace(0.0, result.sigma, K)
+        return Plan(t=t, X=result.X, U=np.clip(result.U, 0.0, 1.0), result=result)

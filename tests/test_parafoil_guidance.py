@@ -1,0 +1,138 @@
+"""SCvx guidance of the simulated parafoil and the SCvx expert policy."""
+
+import logging
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import titan_env  # noqa: F401
+from agents import load_policy
+from agents.expert import ExpertSettings, SCvxExpert, obs_to_state
+from guidance.parafoil import ParafoilGuidanceSettings, ParafoilPlanner, ParafoilProblem, propagate
+from guidance.scvx import check_jacobians
+from titan_env.core.dynamics import Model, derivative_batch
+from titan_env.core.frames import quat_from_euler
+
+
+def nominal_state():
+    x = np.zeros(15)
+    x[0:3] = [-7.0, 9.0, -183.0]  # NED of ENU [9, -7, 183]
+    x[3:6] = [0.0, 9.0, 8.0]
+    x[6:10] = quat_from_euler(0.0, 0.0, math.pi / 2)
+    return x
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return ParafoilPlanner(Model.build())
+
+
+@pytest.fixture(scope="module")
+def nominal_plan(planner):
+    return planner.plan(nominal_state(), np.zeros(3))
+
+
+def test_problem_uses_the_simulators_own_dynamics():
+    model = Model.build()
+    pr = ParafoilProblem(model, nominal_state())
+    rng = np.random.default_rng(0)
+    X = np.tile(nominal_state(), (5, 1))
+    X[:, 10:13] = rng.uniform(-0.1, 0.1, (5, 3))
+    U = rng.uniform(0, 1, (5, 2))
+    np.testing.assert_array_equal(pr.dynamics(X, U), derivative_batch(X, U, np.zeros(3), model.p))
+    check = check_jacobians(pr, X, U)
+    assert check.rel_err < 1e-6
+
+
+def test_initial_guess_lands(planner):
+    planner.problem.x0 = nominal_state()
+    X, U, sigma = planner.problem.initial_guess(20)
+    assert X.shape == (20, 15) and U.shape == (20, 2)
+    assert abs(X[-1, 2]) < 1e-6 and 30 < sigma < 120
+
+
+def test_nominal_plan_converges_and_flies(nominal_plan):
+    r = nominal_plan.result
+    assert r.converged, r.message
+    assert len(r.iterations) <= 10
+    X = nominal_plan.X
+    assert abs(X[-1, 2]) < 1e-6  # touchdown at the last node
+    assert np.hypot(*X[-1, :2]) < 1e-3  # planned miss
+    s = ParafoilGuidanceSettings()
+    assert np.all(np.linalg.norm(X[1:, 10:13], axis=1) <= s.omega_max + 1e-6)
+    assert np.all((nominal_plan.U >= 0) & (nominal_plan.U <= 1))
+    # planned versus flown: the plan's commands, open loop, on the nonlinear dynamics
+    T, Xf = propagate(Model.build(), nominal_state(), nominal_plan, np.zeros(3))
+    assert abs(T[-1] - nominal_plan.t_f) < 0.5
+    assert np.hypot(*Xf[-1, :2]) < 1.0
+
+
+def test_warm_replan_is_short(planner, nominal_plan):
+    T, Xf = propagate(Model.build(), nominal_state(), nominal_plan, np.zeros(3))
+    plan = planner.plan(Xf[20], np.zeros(3), warm=nominal_plan, elapsed=T[20], max_iterations=5)
+    assert len(plan.result.iterations) <= 5
+    assert plan.result.iterations[-1].virtual_control_norm < 1e-6
+    assert np.hypot(*plan.X[-1, :2]) < 0.1
+
+
+def test_settings_validation():
+    with pytest.raises(ValueError, match="glide_slope"):
+        ParafoilGuidanceSettings(glide_slope=2.0)
+    with pytest.raises(ValueError, match="replan_interval"):
+        ExpertSettings(replan_interval=-1.0)
+
+
+def test_obs_to_state_inverts_the_observation():
+    env = gym.make("TitanParafoil-v0", wind="none")
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):
+        obs, *_ = env.step(np.array([0.3, -0.2]))
+    np.testing.assert_allclose(obs_to_state(obs), env.unwrapped.state, atol=1e-4)
+
+
+def test_expert_lands_the_nominal_case_in_still_air():
+    env = gym.make("TitanParafoil-v0", wind="none")
+    expert = load_policy("expert", env)
+    obs, info = env.reset(seed=0)
+    expert.reset()
+    while True:
+        action, _ = expert.predict(obs, deterministic=True)
+        assert action.shape == (2,) and action.dtype == np.float32
+        obs, _, term, trunc, info = env.step(action)
+        if term or trunc:
+            break
+    assert term and info["miss_distance"] < 1.0
+    stats = expert.last_episode_stats
+    assert stats["plans"] >= 10 and stats["plan_failures"] == 0
+
+
+def test_expert_keeps_flying_the_last_plan_when_a_replan_fails(caplog):
+    env = gym.make("TitanParafoil-v0", wind="none")
+    expert = SCvxExpert(env, ExpertSettings(replan_interval=1.0))
+    obs, _ = env.reset(seed=0)
+    expert.reset()
+    a0, _ = expert.predict(obs)
+    planner = expert._planner
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("solver exploded")
+
+    planner.plan = broken
+    with caplog.at_level(logging.WARNING, logger="agents.expert"):
+        for _ in range(30):
+            obs, _, term, trunc, _ = env.step(expert.predict(obs)[0])
+    assert expert.last_episode_stats["plan_failures"] >= 2
+    assert "keeping the last plan" in caplog.text
+
+
+def test_expert_batch_and_episode_start():
+    env = gym.make("TitanParafoil-v0", wind="none")
+    expert = SCvxExpert(env)
+    obs, _ = env.reset(seed=0)
+    single, _ = expert.predict(obs, episode_start=np.array([True]))
+    batch, _ = expert.predict(np.stack([obs, obs]), episode_start=np.array([True, True]))
+    assert batch.shape == (2, 2)
+    np.testing.assert_allclose(batch[0], single, atol=1e-6)
+    np.testing.assert_allclose(batch[1], single, atol=1e-6)

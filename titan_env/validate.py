@@ -1,0 +1,66 @@
+"""Steady-flight figures of the model, next to the hand force balance:
+``python -m titan_env.validate``.
+
+For each brake setting the vehicle glides from 600 m for 120 s (settled), then the script prints
+airspeed, sink rate and glide ratio at the settled altitude, the airspeed that the force balance
+1/2 rho V^2 S_ref C_R = m g gives from the settled canopy angle of attack, and, with one brake
+pulled, the steady turn rate and radius. These are the numbers quoted in docs/model.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+from .core.dynamics import Model, aero_loads, simulate
+from .core.frames import quat_from_euler, quat_to_euler
+from .core.params import VehicleParams
+
+
+def settle(model: Model, brakes, seconds: float = 120.0, altitude: float = 600.0):
+    x = np.zeros(15)
+    x[2], x[3], x[5] = -altitude, 5.0, 3.0
+    x[6:10] = quat_from_euler(0.0, 0.0, 0.0)
+    T, X, _ = simulate(x, np.asarray(brakes, float), np.zeros(3), model.p, 0.1, 4, int(seconds / 0.1))
+    return T, X
+
+
+def steady_glide(model: Model, brakes) -> dict:
+    """Settled glide figures and the hand force balance for constant brakes (left, right)."""
+    T, X = settle(model, brakes)
+    x = X[-1]
+    _, _, alpha, _, _ = aero_loads(x, np.zeros(3), model.p)
+    a, v = model.aero, model.vehicle
+    ds = 0.5 * (brakes[0] + brakes[1])
+    CL = a.CL0 + a.CL_alpha * alpha + a.CL_ds * ds
+    CD = a.CD0 + a.CD_alpha2 * alpha**2 + a.CD_ds * ds + a.CD_payload * v.payload_side**2 / v.s_ref
+    rho = model.atmosphere.density(-x[2])
+    V_hand = math.sqrt(2 * v.mass * model.atmosphere.gravity / (rho * v.s_ref * math.hypot(CL, CD)))
+    horizontal = math.hypot(x[3], x[4])
+    yaw = np.unwrap([quat_to_euler(q)[2] for q in X[-101:, 6:10]])
+    rate = (yaw[-1] - yaw[0]) / (T[-1] - T[-101])
+    return {"airspeed": float(np.linalg.norm(x[3:6])), "airspeed_hand": V_hand, "sink": float(x[5]),
+            "glide_ratio": horizontal / x[5], "glide_ratio_hand": CL / CD, "alpha_deg": math.degrees(alpha),
+            "altitude": -x[2], "turn_rate": rate, "turn_radius": horizontal / abs(rate) if abs(rate) > 1e-6 else math.inf}
+
+
+def main(argv=None) -> None:
+    argparse.ArgumentParser(description=__doc__).parse_args(argv)
+    print("brakes (l, r)  apparent mass  altitude   alpha   airspeed (hand)   sink   glide ratio (hand)   turn rate  radius")
+    for am in (True, False):
+        model = Model.build(VehicleParams(apparent_mass=am))
+        for brakes in ((0.0, 0.0), (0.5, 0.5), (1.0, 1.0), (0.0, 1.0), (0.0, 0.5)):
+            g = steady_glide(model, brakes)
+            turning = brakes[0] != brakes[1]  # banked: the wings-level force balance does not apply
+            vh = "   -  " if turning else f"{g['airspeed_hand']:.3f}"
+            grh = "  -  " if turning else f"{g['glide_ratio_hand']:.3f}"
+            print(f"({brakes[0]:.1f}, {brakes[1]:.1f})     {'on ' if am else 'off'}           "
+                  f"{g['altitude']:6.1f} m  {g['alpha_deg']:5.1f} deg  {g['airspeed']:.3f} ({vh}) m/s  "
+                  f"{g['sink']:.3f} m/s  {g['glide_ratio']:.3f} ({grh})        "
+                  f"{g['turn_rate']:+.4f} rad/s  {g['turn_radius']:.1f} m")
+
+
+if __name__ == "__main__":
+    main()

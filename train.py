@@ -1,0 +1,78 @@
+"""Train the PPO or the residual agent on TitanParafoil-v0 (see docs/agents.md).
+
+    python train.py --agent residual --timesteps 500000 --seed 0 --n-envs 8 --wind titan --out runs/
+    python train.py --agent residual --prior unguided --timesteps 2048 --n-envs 2   # before the expert exists
+    python train.py --agent ppo --resume runs/ppo_s0_20250101-120000 --timesteps 3000000
+
+Hyperparameters come from hyperparams/ppo.yml (rl-zoo3 format; entry TitanParafoil-v0 for ppo,
+TitanParafoilResidual-v0 for residual); flags override it. Prints the run directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from agents.training import AGENTS, HYPERPARAMS_FILE, STARTS, VEC_ENVS, WINDS, TrainConfig, parse_assignments, train
+
+
+def parse_args(argv=None) -> TrainConfig:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--agent", choices=AGENTS, default="residual")
+    p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the YAML's n_timesteps)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: the YAML's n_envs)")
+    p.add_argument("--wind", choices=WINDS, default="titan")
+    p.add_argument("--start", choices=STARTS, default="random", help="training start distribution")
+    p.add_argument("--out", default="runs", help="parent directory of the run directory")
+    p.add_argument("--prior", default="expert",
+                   help="residual's prior, a registered policy name ('unguided' until the SCvx expert exists)")
+    p.add_argument("--prior-kwarg", action="append", default=[], metavar="KEY=VALUE",
+                   help="keyword for the prior's factory, e.g. replan_interval=null (repeatable)")
+    p.add_argument("--residual-scale", type=float, default=None)
+    p.add_argument("--hyperparams-file", default=str(HYPERPARAMS_FILE))
+    p.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="override hyperparameters of the YAML entry, e.g. learning_rate=1e-4 n_steps=512")
+    p.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
+                   help="TitanParafoil-v0 option, e.g. max_time=100 (repeatable)")
+    p.add_argument("--critic-warmup-steps", type=int, default=0,
+                   help="zero-residual env steps to fit the critic on before training (residual; 0: off)")
+    p.add_argument("--critic-warmup-epochs", type=int, default=10)
+    p.add_argument("--eval-freq", type=int, default=50_000, help="env steps between evaluations (0: off)")
+    p.add_argument("--eval-episodes", type=int, default=13, help="episodes per evaluation (13 paper cells)")
+    p.add_argument("--checkpoint-freq", type=int, default=100_000, help="env steps between checkpoints (0: off)")
+    p.add_argument("--resume", default=None, help="checkpoint zip or run directory to continue from")
+    p.add_argument("--vec-env", choices=VEC_ENVS, default="auto")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--torch-threads", type=int, default=1, help="torch threads of the learner (0: torch's default)")
+    p.add_argument("--no-progress-bar", action="store_true")
+    p.add_argument("--no-tensorboard", action="store_true")
+    p.add_argument("-v", "--verbose", type=int, default=0, help="SB3 verbosity (0, 1, 2)")
+    a = p.parse_args(argv)
+    return TrainConfig(
+        agent=a.agent, timesteps=a.timesteps, seed=a.seed, n_envs=a.n_envs, wind=a.wind, start=a.start, out=a.out,
+        prior=a.prior, prior_kwargs=parse_assignments(a.prior_kwarg, "--prior-kwarg"),
+        residual_scale=a.residual_scale, hyperparams_file=a.hyperparams_file,
+        hyperparams=parse_assignments(a.hyperparams, "--hyperparams"),
+        env_kwargs=parse_assignments(a.env_kwarg, "--env-kwarg"), critic_warmup_steps=a.critic_warmup_steps,
+        critic_warmup_epochs=a.critic_warmup_epochs, eval_freq=a.eval_freq, eval_episodes=a.eval_episodes,
+        checkpoint_freq=a.checkpoint_freq, resume=a.resume, vec_env=a.vec_env, device=a.device,
+        torch_threads=a.torch_threads or None,
+        progress_bar=not a.no_progress_bar, tensorboard=not a.no_tensorboard, verbose=a.verbose)
+
+
+def main(argv=None) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        config = parse_args(argv)
+        run_dir = train(config)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(run_dir)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
