@@ -1,8 +1,9 @@
 """Wall time of full SCvx plans and the overhead above Clarabel's reported solve time.
 
 Run: python benchmarks/scvx_speed.py [--repeats 5] [--K 70] [--sections paper ...]
-One function per problem, registered in ``SECTIONS`` (name -> callable(K, repeats)); the parafoil
-problem's ``parafoil_section`` goes in there as "parafoil".
+One function per problem, registered in ``SECTIONS`` (name -> callable(K, repeats)): "paper"
+(the paper's problem, both cvxpy builds) and "parafoil" (the expert's planner: full plan and warm
+re-plan). Medians over repeats; the first, compiling solve is reported apart.
 """
 
 from __future__ import annotations
@@ -45,8 +46,48 @@ def bench_paper(K: int, repeats: int) -> None:
               flush=True)
 
 
+def bench_parafoil(K: int, repeats: int) -> None:
+    """Full plan from the env's nominal start, and a warm re-plan 2 s into flying it (as the expert
+    does), with the planner's own K (20); the first (compile) plan is reported apart."""
+    import math
+
+    import numpy as np
+
+    from guidance.parafoil import ParafoilPlanner, propagate
+    from titan_env.core.dynamics import Model
+    from titan_env.core.frames import quat_from_euler
+
+    model = Model.build()
+    x0 = np.zeros(15)
+    x0[0:3], x0[3:6] = [-7.0, 9.0, -183.0], [0.0, 9.0, 8.0]  # NED of r0 = [9, -7, 183], v0 = [9, 0, -8]
+    x0[6:10] = quat_from_euler(0.0, 0.0, math.pi / 2)
+    planner = ParafoilPlanner(model)
+    t0 = time.perf_counter()
+    plan = planner.plan(x0, np.zeros(3))
+    first = time.perf_counter() - t0
+    T, X = propagate(model, x0, plan, np.zeros(3))
+    x_later = X[20]
+    full, full_ratio, replan, replan_ratio, its, rits = [], [], [], [], [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        p = planner.plan(x0, np.zeros(3))
+        full.append(time.perf_counter() - t0)
+        full_ratio.append(full[-1] / p.result.solver_time_s)
+        its.append(len(p.result.iterations))
+        t0 = time.perf_counter()
+        q = planner.plan(x_later, np.zeros(3), warm=plan, elapsed=float(T[20]), max_iterations=5)
+        replan.append(time.perf_counter() - t0)
+        replan_ratio.append(replan[-1] / q.result.solver_time_s)
+        rits.append(len(q.result.iterations))
+    K = planner.scvx.K
+    print(f"parafoil K={K} first plan (incl. cvxpy compile) {first:.2f} s; full plan median "
+          f"{statistics.median(full):.2f} s ({statistics.median(its):.0f} it, wall/solver "
+          f"{statistics.median(full_ratio):.2f}); warm re-plan median {statistics.median(replan):.2f} s "
+          f"({statistics.median(rits):.0f} it, wall/solver {statistics.median(replan_ratio):.2f})", flush=True)
+
+
 #: Benchmark sections, run in this order; each takes (K, repeats) and prints its own lines.
-SECTIONS = {"paper": bench_paper}
+SECTIONS = {"paper": bench_paper, "parafoil": bench_parafoil}
 
 
 def main() -> None:

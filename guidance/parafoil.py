@@ -32,10 +32,11 @@ import cvxpy as cp
 import numba as nb
 import numpy as np
 
-from titan_env.core.dynamics import (Model, aero_loads, derivative_batch, integrate, jacobians_batch,
-                                     simulate)
+from titan_env.core.dynamics import (Model, aero_loads, derivative, derivative_batch, integrate, jacobians,
+                                     jacobians_batch, simulate)
 from titan_env.core.params import _check
 
+from .discretize import Discretization, discretize
 from .scvx import Scaling, SCvxResult, SCvxSettings, SCvxSolver
 
 logger = logging.getLogger(__name__)
@@ -109,6 +110,85 @@ def _alpha_and_gradient(X, w, p):
     return a, g
 
 
+@nb.njit(cache=True)
+def _discretize_foh(X, U, sigma, w, p, substeps, free_final_time):
+    """FOH discretization of dx/dtau = sigma f(x, u) on K uniform nodes, compiled.
+
+    The state is propagated with full RK4 (``x_prop`` is the nonlinear flow, to RK4 accuracy). The
+    variational equations for Phi, Bm, Bp and S use RK4 with the Jacobians frozen at each
+    substep's midpoint stage: one complex-step Jacobian per substep instead of four. That
+    approximates only the linearisation, which steers the SCvx iterations; the defects, and hence
+    the dynamic feasibility of a converged plan, come from the exact propagation.
+    """
+    K, n = X.shape
+    m = U.shape[1]
+    A_out = np.empty((K - 1, n, n))
+    Bm_out = np.zeros((K - 1, n, m))
+    Bp_out = np.zeros((K - 1, n, m))
+    S_out = np.zeros((K - 1, n))
+    x_prop = np.empty((K - 1, n))
+    h = 1.0 / ((K - 1) * substeps)
+    sh = sigma * h
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    xt = np.empty(n)
+    for k in range(K - 1):
+        x = X[k].copy()
+        Phi = np.eye(n)
+        Bm = np.zeros((n, m))
+        Bp = np.zeros((n, m))
+        S = np.zeros(n)
+        for i in range(substeps):
+            l0, lh, l1 = i / substeps, (i + 0.5) / substeps, (i + 1.0) / substeps
+            u0 = (1.0 - l0) * U[k] + l0 * U[k + 1]
+            uh = (1.0 - lh) * U[k] + lh * U[k + 1]
+            u1 = (1.0 - l1) * U[k] + l1 * U[k + 1]
+            derivative(x, u0, w, p, k1)
+            for j in range(n):
+                xt[j] = x[j] + 0.5 * sh * k1[j]
+            derivative(xt, uh, w, p, k2)
+            for j in range(n):
+                xt[j] = x[j] + 0.5 * sh * k2[j]
+            A, B = jacobians(xt, uh, w, p)  # the midpoint stage
+            derivative(xt, uh, w, p, k3)
+            for j in range(n):
+                xt[j] = x[j] + sh * k3[j]
+            derivative(xt, u1, w, p, k4)
+            # variational equations, Y' = sigma (A Y + G(tau)), RK4 with A frozen
+            M = sigma * A
+            Bs = sigma * B
+            P1 = M @ Phi
+            P2 = M @ (Phi + 0.5 * h * P1)
+            P3 = M @ (Phi + 0.5 * h * P2)
+            P4 = M @ (Phi + h * P3)
+            Phi = Phi + h / 6.0 * (P1 + 2.0 * P2 + 2.0 * P3 + P4)
+            for (Y, c) in ((Bm, 0), (Bp, 1)):
+                g0 = Bs * (l0 if c == 1 else 1.0 - l0)
+                gh = Bs * (lh if c == 1 else 1.0 - lh)
+                g1 = Bs * (l1 if c == 1 else 1.0 - l1)
+                Q1 = M @ Y + g0
+                Q2 = M @ (Y + 0.5 * h * Q1) + gh
+                Q3 = M @ (Y + 0.5 * h * Q2) + gh
+                Q4 = M @ (Y + h * Q3) + g1
+                Y += h / 6.0 * (Q1 + 2.0 * Q2 + 2.0 * Q3 + Q4)
+            if free_final_time:
+                s1 = M @ S + k1
+                s2 = M @ (S + 0.5 * h * s1) + k2
+                s3 = M @ (S + 0.5 * h * s2) + k3
+                s4 = M @ (S + h * s3) + k4
+                S = S + h / 6.0 * (s1 + 2.0 * s2 + 2.0 * s3 + s4)
+            for j in range(n):
+                x[j] = x[j] + sh / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        x_prop[k] = x
+        A_out[k] = Phi
+        Bm_out[k] = Bm
+        Bp_out[k] = Bp
+        S_out[k] = S
+    return A_out, Bm_out, Bp_out, S_out, x_prop
+
+
 def brakes_from(ds: float, da: float) -> np.ndarray:
     """Brake commands (left, right) for symmetric ds and asymmetric da (eqs. 9-10), in [0, 1]."""
     return np.clip(np.array([ds - 0.5 * da, ds + 0.5 * da]), 0.0, 1.0)
@@ -146,6 +226,19 @@ class ParafoilProblem:
 
     def jacobians(self, X: np.ndarray, U: np.ndarray):
         return jacobians_batch(np.ascontiguousarray(X), np.ascontiguousarray(U), self.wind_N, self.model.p)
+
+    def discretize(self, X, U, sigma, *, hold="foh", free_final_time=True, substeps=8) -> Discretization:
+        """The engine's discretization hook: a compiled FOH scheme (``_discretize_foh``)."""
+        if hold != "foh":
+            return discretize(self.dynamics, self.jacobians, X, U, sigma, hold=hold,
+                              free_final_time=free_final_time, substeps=substeps)
+        X = np.ascontiguousarray(X, dtype=float)
+        U = np.ascontiguousarray(U, dtype=float)
+        A, Bm, Bp, S, x_prop = _discretize_foh(X, U, float(sigma), self.wind_N, self.model.p, int(substeps),
+                                               bool(free_final_time))
+        w = (x_prop - np.einsum("kij,kj->ki", A, X[:-1]) - np.einsum("kij,kj->ki", Bm, U[:-1])
+             - np.einsum("kij,kj->ki", Bp, U[1:]) - S * sigma)
+        return Discretization(A=A, Bm=Bm, Bp=Bp, S=S, w=w, x_prop=x_prop)
 
     def scaling(self) -> Scaling:
         x_scale = np.array([50.0] * 3 + [5.0] * 3 + [1.0] * 4 + [0.2] * 3 + [1.0] * 2)

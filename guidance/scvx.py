@@ -234,6 +234,11 @@ class SCvxProblem(Protocol):
     def scaling(self) -> Scaling:
         """Affine scaling of states, controls and final time."""
 
+    # Optional: ``discretize(X, U, sigma, *, hold, free_final_time, substeps) -> Discretization``
+    # replaces the engine's generic scheme (guidance.discretize.discretize) for this problem. Its
+    # ``x_prop`` must be the nonlinear propagation: the defects and the converged solution's
+    # dynamic feasibility rest on it, while A, Bm, Bp, S only steer the iterations.
+
     def initial_guess(self, K: int) -> tuple[np.ndarray, np.ndarray, float]:
         """(X (K, n_x), U (K, n_u), sigma [s])."""
 
@@ -435,6 +440,10 @@ class SCvxSolver:
         return X, U, sigma
 
     def _discretize(self, X, U, sigma) -> Discretization:
+        custom = getattr(self.problem, "discretize", None)
+        if custom is not None:  # optional protocol hook: a problem's own (e.g. compiled) scheme
+            return custom(X, U, sigma, hold=self.settings.hold, free_final_time=self.problem.free_final_time,
+                          substeps=self.settings.rk4_substeps)
         return discretize(self.problem.dynamics, self.problem.jacobians, X, U, sigma,
                           hold=self.settings.hold, free_final_time=self.problem.free_final_time,
                           substeps=self.settings.rk4_substeps)

@@ -136,3 +136,17 @@ def test_expert_batch_and_episode_start():
     assert batch.shape == (2, 2)
     np.testing.assert_allclose(batch[0], single, atol=1e-6)
     np.testing.assert_allclose(batch[1], single, atol=1e-6)
+
+
+def test_compiled_discretization_matches_the_generic_one():
+    from guidance.discretize import discretize
+
+    pr = ParafoilProblem(Model.build(), nominal_state())
+    X, U, sigma = pr.initial_guess(12)
+    U = np.clip(U + 0.1 * np.sin(np.arange(12))[:, None] * np.array([1.0, -1.0]), 0, 1)
+    ref = discretize(pr.dynamics, pr.jacobians, X, U, sigma, hold="foh", free_final_time=True, substeps=60)
+    fast = pr.discretize(X, U, sigma, substeps=60)
+    np.testing.assert_allclose(fast.x_prop, ref.x_prop, rtol=1e-12, atol=1e-9)  # exact propagation
+    for name in ("A", "Bm", "Bp", "S"):  # frozen-Jacobian linearisation: close, not exact
+        a, b = getattr(fast, name), getattr(ref, name)
+        assert np.abs(a - b).max() <= 0.05 * np.abs(b).max(), name
