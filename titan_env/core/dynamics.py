@@ -146,6 +146,18 @@ def _mat3(p, k, x, y, z):
             p[k + 6] * x + p[k + 7] * y + p[k + 8] * z)
 
 
+@nb.njit(cache=True, inline="always")
+def _dcm(x):
+    """C_NB entries (row-major) of the state's quaternion x[6:10], normalised first: the standard
+    scalar-first DCM."""
+    q0, q1, q2, q3 = x[6], x[7], x[8], x[9]
+    qn = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    q0, q1, q2, q3 = q0 / qn, q1 / qn, q2 / qn, q3 / qn
+    return (q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3, 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2),
+            2 * (q1 * q2 + q0 * q3), q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3, 2 * (q2 * q3 - q0 * q1),
+            2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
+
+
 @nb.njit(cache=True)
 def _solve_spd(A, b, n):
     """Solve A x = b in place (Gaussian elimination, no pivoting: A is symmetric positive
@@ -183,19 +195,7 @@ def aero_loads(x, w, p):
 @nb.njit(cache=True, inline="always")
 def _aero(x, w, p):
     """aero_loads as scalars: (Fx, Fy, Fz, Mx, My, Mz, alpha, beta, V)."""
-    q0, q1, q2, q3 = x[6], x[7], x[8], x[9]
-    qn = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-    q0, q1, q2, q3 = q0 / qn, q1 / qn, q2 / qn, q3 / qn
-    # C_NB, standard scalar-first DCM
-    c00 = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
-    c01 = 2 * (q1 * q2 - q0 * q3)
-    c02 = 2 * (q1 * q3 + q0 * q2)
-    c10 = 2 * (q1 * q2 + q0 * q3)
-    c11 = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
-    c12 = 2 * (q2 * q3 - q0 * q1)
-    c20 = 2 * (q1 * q3 - q0 * q2)
-    c21 = 2 * (q2 * q3 + q0 * q1)
-    c22 = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+    c00, c01, c02, c10, c11, c12, c20, c21, c22 = _dcm(x)
 
     rho = p[P_RHO0] * np.exp(p[P_DECAY] * x[2])  # eq. 27, h = -z
     ax, ay, az = x[3] - w[0], x[4] - w[1], x[5] - w[2]
@@ -271,17 +271,7 @@ def derivative(x, u, w, p, out):
     generalized mass matrix (docs/model.md, "Apparent mass").
     """
     q0, q1, q2, q3 = x[6], x[7], x[8], x[9]
-    qn = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-    n0, n1, n2, n3 = q0 / qn, q1 / qn, q2 / qn, q3 / qn
-    c00 = n0 * n0 + n1 * n1 - n2 * n2 - n3 * n3
-    c01 = 2 * (n1 * n2 - n0 * n3)
-    c02 = 2 * (n1 * n3 + n0 * n2)
-    c10 = 2 * (n1 * n2 + n0 * n3)
-    c11 = n0 * n0 - n1 * n1 + n2 * n2 - n3 * n3
-    c12 = 2 * (n2 * n3 - n0 * n1)
-    c20 = 2 * (n1 * n3 - n0 * n2)
-    c21 = 2 * (n2 * n3 + n0 * n1)
-    c22 = n0 * n0 - n1 * n1 - n2 * n2 + n3 * n3
+    c00, c01, c02, c10, c11, c12, c20, c21, c22 = _dcm(x)
 
     Fx, Fy, Fz, Mx, My, Mz, _, _, _ = _aero(x, w, p)
     m, g = p[P_MASS], p[P_G]
