@@ -15,6 +15,7 @@ are known to the designer); the wind model never is.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -127,12 +128,22 @@ class SCvxExpert:
     step. ``predict`` takes one observation (15,) or a batch (k, 15) (one independent episode per
     row); a new episode starts when ``episode_start`` is true for it or after ``reset()``.
     ``last_episode_stats`` holds planner counts and times of the latest episode (row 0).
+    Keyword ``overrides`` replace fields of ``settings`` (``ExpertSettings``), so that
+    ``load_policy("expert", env, replan_interval=None)`` plans once per episode.
     """
 
     def __init__(self, env, settings: ExpertSettings | None = None,
-                 guidance: ParafoilGuidanceSettings | None = None, scvx: SCvxSettings | None = None) -> None:
+                 guidance: ParafoilGuidanceSettings | None = None, scvx: SCvxSettings | None = None,
+                 **overrides) -> None:
         self.env = env
-        self.settings = settings or ExpertSettings()
+        settings = settings or ExpertSettings()
+        if overrides:  # e.g. load_policy("expert", env, replan_interval=None) for a cheap training prior
+            allowed = {f.name for f in dataclasses.fields(ExpertSettings)}
+            unknown = sorted(set(overrides) - allowed)
+            if unknown:
+                raise ValueError(f"SCvxExpert: unknown option(s) {unknown}; allowed: {sorted(allowed)}")
+            settings = dataclasses.replace(settings, **overrides)
+        self.settings = settings
         self._guidance = guidance
         self._scvx = scvx
         self._planner: ParafoilPlanner | None = None

@@ -77,6 +77,13 @@ def test_warm_replan_is_short(planner, nominal_plan):
     assert np.hypot(*plan.X[-1, :2]) < 0.1
 
 
+def test_expert_options_by_keyword():
+    env = gym.make("TitanParafoil-v0", wind="none")
+    assert load_policy("expert", env, replan_interval=None).settings.replan_interval is None
+    with pytest.raises(ValueError, match="replan_every"):
+        load_policy("expert", env, replan_every=3)
+
+
 def test_settings_validation():
     with pytest.raises(ValueError, match="glide_slope"):
         ParafoilGuidanceSettings(glide_slope=2.0)
