@@ -224,18 +224,17 @@ class SCvxExpert:
 
     def _lqr_gains(self, plan: Plan) -> np.ndarray:
         """Discrete time-varying LQR gains (K-1, 2, 15) on the plan's node-to-node linearisation."""
-        from guidance.discretize import discretize
-
         pr = self._planner.problem
-        d = discretize(pr.dynamics, pr.jacobians, plan.X, plan.U, plan.t_f, hold="zoh",
-                       free_final_time=False, substeps=self._planner.solver.settings.rk4_substeps)
+        # FOH discretization (compiled); with u_k = u_k+1 it is the ZOH model: B = Bm + Bp.
+        d = pr.discretize(plan.X, plan.U, plan.t_f, hold="foh", free_final_time=False,
+                          substeps=self._planner.solver.settings.rk4_substeps)
         Q = np.diag([1.0 / 25] * 3 + [1.0] * 3 + [0.0] * 4 + [1.0] * 3 + [0.0] * 2)
         R = np.eye(2) * 4.0
         P = Q.copy()
         n = d.A.shape[0]
         gains = np.empty((n, 2, 15))
         for k in range(n - 1, -1, -1):
-            A, B = d.A[k], d.Bm[k]
+            A, B = d.A[k], d.Bm[k] + d.Bp[k]
             G = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
             gains[k] = G
             P = Q + A.T @ P @ (A - B @ G)
