@@ -25,7 +25,7 @@ import numpy as np
 
 from guidance.parafoil import ParafoilGuidanceSettings, ParafoilPlanner, Plan
 from guidance.scvx import SCvxSettings
-from titan_env.core.dynamics import wind_sensitivity
+from titan_env.core.dynamics import Model, wind_sensitivity
 from titan_env.core.params import _check
 
 logger = logging.getLogger(__name__)
@@ -44,6 +44,9 @@ class ExpertSettings:
     measurement_std: (position [m], velocity [m/s], rates [rad/s]) noise of the observation
         (float32 rounding and the unmodelled change of the wind within a step).
     lqr: track the plan with time-varying LQR between re-plans (else feed-forward only).
+    drag_margin: the planner's model has the canopy's zero-lift drag C_D0 raised by this fraction
+        (energy management: the plan assumes a slightly worse glide, so that the flight keeps a
+        reserve against the unknown wind, which later re-plans burn off); 0 plans on the true model.
     replan_iterations: SCvx iteration cap of a warm-started re-plan (the first plan of an episode
         gets the SCvx settings' own cap); a re-plan that has not converged by then is still flown
         when its virtual control is negligible, i.e. it is dynamically feasible.
@@ -57,6 +60,7 @@ class ExpertSettings:
     wind_walk_std: float = 0.1
     measurement_std: tuple = (1e-4, 1e-4, 1e-4)
     lqr: bool = True
+    drag_margin: float = 0.0
     replan_iterations: int = 5
 
     def __post_init__(self) -> None:
@@ -67,6 +71,7 @@ class ExpertSettings:
         _check(self, "final_phase", 0.0, 1e4)
         _check(self, "wind_prior_std", 0.0, 100.0, lo_open=True)
         _check(self, "wind_walk_std", 0.0, 100.0)
+        _check(self, "drag_margin", 0.0, 1.0)
         if len(self.measurement_std) != 3 or not all(s > 0 for s in self.measurement_std):
             raise ValueError(f"ExpertSettings.measurement_std = {self.measurement_std!r}; "
                              "allowed: three positive numbers (position, velocity, rates)")
@@ -184,6 +189,10 @@ class SCvxExpert:
         model = self._base().model
         key = model.p.tobytes()
         if self._planner is None or key != self._planner_key:
+            m = self.settings.drag_margin
+            if m > 0:
+                model = Model.build(model.vehicle, dataclasses.replace(model.aero, CD0=model.aero.CD0 * (1 + m)),
+                                    model.atmosphere)
             self._planner = ParafoilPlanner(model, self._guidance, self._scvx)
             self._planner_key = key
         return self._planner

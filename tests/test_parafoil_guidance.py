@@ -157,3 +157,12 @@ def test_compiled_discretization_matches_the_generic_one():
     for name in ("A", "Bm", "Bp", "S"):  # frozen-Jacobian linearisation: close, not exact
         a, b = getattr(fast, name), getattr(ref, name)
         assert np.abs(a - b).max() <= 0.05 * np.abs(b).max(), name
+
+
+def test_drag_margin_plans_on_a_draggier_model():
+    env = gym.make("TitanParafoil-v0", wind="none")
+    obs, _ = env.reset(seed=0)
+    expert = SCvxExpert(env, drag_margin=0.1)
+    expert.predict(obs)
+    planned = expert._planner.problem.model.aero.CD0
+    assert planned == pytest.approx(1.1 * env.unwrapped.model.aero.CD0)
