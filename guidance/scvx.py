@@ -577,7 +577,9 @@ class SCvxSolver:
             message = (f"not converged after {st.max_iterations} iterations: |nu| "
                        f"{last.virtual_control_norm:.3g} (tol {st.nu_tol:g}), step "
                        f"{last.step_size:.3g} (tol {st.delta_tol:g})")
-            logger.warning("SCvx: %s", message)
+            # The result's status carries it; callers that cap iterations on purpose (the expert's
+            # warm re-plans) would otherwise flood the log.
+            logger.info("SCvx: %s", message)
         wall = time.perf_counter() - t_start
         logger.info("SCvx: %s in %d iterations, %.3f s wall, %.3f s solver", status.value,
                     len(records), wall, solver_total)
