@@ -27,7 +27,8 @@ def parse_args(argv=None) -> TrainConfig:
     p.add_argument("--start", choices=STARTS, default="random", help="training start distribution")
     p.add_argument("--out", default="runs", help="parent directory of the run directory")
     p.add_argument("--prior", default="expert",
-                   help="residual's prior, a registered policy name ('unguided' until the SCvx expert exists)")
+                   help="residual's prior, a registered policy name (default: the SCvx expert; "
+                        "--prior-kwarg replan_interval=null makes it plan once per episode)")
     p.add_argument("--prior-kwarg", action="append", default=[], metavar="KEY=VALUE",
                    help="keyword for the prior's factory, e.g. replan_interval=null (repeatable)")
     p.add_argument("--residual-scale", type=float, default=None)
@@ -64,6 +65,7 @@ def parse_args(argv=None) -> TrainConfig:
 
 def main(argv=None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("guidance").setLevel(logging.WARNING)  # one line per SCvx plan is noise here
     try:
         config = parse_args(argv)
         run_dir = train(config)
