@@ -166,8 +166,6 @@ def test_apparent_mass_switch_changes_the_dynamics():
     on = derivative_py(x, np.zeros(2), np.zeros(3), Model.build().p)
     off = derivative_py(x, np.zeros(2), np.zeros(3), Model.build(VehicleParams(apparent_mass=False)).p)
     assert np.abs(on[10:13] - off[10:13]).max() > 1e-3
-    G0_on = Model.build().p
-    assert G0_on is not None
 
 
 def test_jacobians_match_finite_differences():
@@ -268,7 +266,7 @@ def kinetic_potential_energy(model, x):
 def test_energy_never_rises_in_still_air(apparent_mass):
     model = Model.build(VehicleParams(apparent_mass=apparent_mass))
     x = glide_state(altitude=180.0, speed=9.0, sink=8.0)  # the paper's fast, steep start
-    traj = np.concatenate([fly(model, x, (0.0, 1.0), 20.0), ])
+    traj = fly(model, x, (0.0, 1.0), 20.0)
     traj = np.concatenate([traj, fly(model, traj[-1], (1.0, 1.0), 20.0)[1:]])
     E = np.array([kinetic_potential_energy(model, s) for s in traj])
     assert np.all(np.diff(E) <= 1e-9 * np.abs(E[:-1]))
