@@ -66,7 +66,7 @@ def test_random_start_covers_the_grid():
 def test_episode_to_touchdown_and_info():
     env = gym.make("TitanParafoil-v0", wind="titan")
     obs, info = env.reset(seed=1)
-    total, steps, effort = 0.0, 0, 0.0
+    total, steps = 0.0, 0
     while True:
         obs, r, term, trunc, info = env.step(np.array([0.0, -0.5], np.float32))
         assert np.all(np.isfinite(obs))

@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 import agents
-from agents.evaluation import (DETERMINISTIC_COLUMNS, EvalConfig, bootstrap_ci, build_report, episode_seed,
+from agents.evaluation import (DETERMINISTIC_COLUMNS, EvalConfig, bootstrap_ci, episode_seed,
                                miss_statistics, paired_differences, read_results, run_evaluation, summarize)
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -297,7 +297,7 @@ class TitanParafoilEnv(gym.Env):
         r_enu = np.array((x_new[1], x_new[0], -x_new[2]))
         if not touched:
             self._cur_wind = self._wind.velocity(self._t, r_enu)
-        info = {"position_enu": r_enu, "velocity_enu": np.array((x_new[4], x_new[3], -x_new[5])), "time": self._t}
+        info = self._info(r_enu)
         if touched:
             r_enu[2] = 0.0
             miss = math.hypot(r_enu[0], r_enu[1])

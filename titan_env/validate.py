@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from .core.dynamics import Model, aero_loads, simulate
+from .core.mass import Geometry, lissaman_brown
 from .core.frames import quat_from_euler, quat_to_euler
 from .core.params import VehicleParams
 
@@ -48,6 +49,15 @@ def steady_glide(model: Model, brakes) -> dict:
 
 def main(argv=None) -> None:
     argparse.ArgumentParser(description=__doc__).parse_args(argv)
+    v = VehicleParams()
+    g = Geometry.from_vehicle(v)
+    mp = Model.build(v).mass_properties
+    Mf, If = lissaman_brown(v, 5.43)
+    print(f"geometry: anhedral {g.anhedral:.3f} rad, inflated span {g.inflated_span:.3f} m, arc height "
+          f"{g.arc_height:.3f} m, canopy volume {g.volume:.4f} m^3; centre of mass "
+          f"{mp.r_payload_B[2]:.4f} m above the payload")
+    print(f"apparent mass at the surface (rho 5.43): A {Mf[0]:.3f}, B {Mf[1]:.3f}, C {Mf[2]:.3f} kg; "
+          f"I_A {If[0]:.3f}, I_B {If[1]:.3f}, I_C {If[2]:.3f} kg m^2")
     print("brakes (l, r)  apparent mass  altitude   alpha   airspeed (hand)   sink   glide ratio (hand)   turn rate  radius")
     for am in (True, False):
         model = Model.build(VehicleParams(apparent_mass=am))

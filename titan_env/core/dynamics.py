@@ -25,6 +25,7 @@ held constant over a call (the environment updates it every control step).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -100,8 +101,7 @@ class Model:
         return cls(vehicle, aero, atmosphere, mp, p)
 
     def with_apparent_mass(self, on: bool) -> "Model":
-        from dataclasses import replace
-        return Model.build(replace(self.vehicle, apparent_mass=on), self.aero, self.atmosphere)
+        return Model.build(dataclasses.replace(self.vehicle, apparent_mass=on), self.aero, self.atmosphere)
 
 
 def generalized_mass(mass: float, mp: MassProperties, apparent_mass: bool) -> tuple[np.ndarray, np.ndarray]:
