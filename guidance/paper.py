@@ -33,7 +33,7 @@ from typing import Any, Mapping
 import cvxpy as cp
 import numpy as np
 
-from guidance.discretize import propagate
+from guidance.discretize import Discretization, discretize, propagate
 from guidance.scvx import Scaling, SCvxResult, SCvxSettings, SCvxSolver
 
 logger = logging.getLogger(__name__)
@@ -210,6 +210,28 @@ class PaperProblem:
         B[:, 3:6, 0:3] = np.eye(3) / self.params.mass
         B[:, 10:13, 3:6] = np.diag(1.0 / self._I)
         return A, B
+
+    def discretize(self, X: np.ndarray, U: np.ndarray, sigma: float, *, hold: str, free_final_time: bool,
+                   substeps: int) -> Discretization:
+        """The engine's RK4 discretization, with the quaternion norm kept as the exact flow keeps it.
+
+        q_dot = 0.5 Omega(omega) q conserves |q| exactly, fixed-step RK4 does not (its drift grows
+        with the rotation per interval: ~1e-5 over the 4 s intervals of K = 20). The linearised
+        kinematics conserve q_ref . dq too, so a radial defect |q_prop| - |q_k+1| cannot be
+        removed by any small step; the subproblem removed it by large excursions of the attitude
+        near the end (steps of 0.03 to 0.3 every few iterations at K = 20). The propagated
+        quaternion is therefore rescaled to the norm of q_k, the value of the exact flow, and the
+        affine term w shifted by the same amount, so the model still reproduces x_prop.
+        """
+        d = discretize(self.dynamics, self.jacobians, X, U, sigma, hold=hold, free_final_time=free_final_time,
+                       substeps=substeps)
+        q_prop = d.x_prop[:, 6:10]
+        scale = np.linalg.norm(X[:-1, 6:10], axis=1) / np.linalg.norm(q_prop, axis=1)
+        shift = q_prop * (scale[:, None] - 1.0)
+        x_prop, w = d.x_prop.copy(), d.w.copy()
+        x_prop[:, 6:10] += shift
+        w[:, 6:10] += shift
+        return replace(d, x_prop=x_prop, w=w)
 
     # ---- scaling and guess -------------------------------------------------------------------
     def scaling(self) -> Scaling:

@@ -20,6 +20,7 @@ from guidance.paper import (
     sensitivity_cases,
     solve_case,
 )
+from guidance.discretize import discretize
 from guidance.scvx import SCvxSettings, SCvxSolver, SolveStatus, check_jacobians
 
 K_FAST = 15
@@ -95,7 +96,30 @@ def test_with_aoa_plan_is_dynamically_feasible_small_K():
     sol = solve_case(PaperParams(), SCvxSettings(K=K_FAST))
     assert sol.result.status is not SolveStatus.FAILED
     assert sol.final_position_error_m <= 0.1 and sol.final_velocity_error_mps <= 0.05
-    assert sol.max_constraint_violation <= 5e-3
+    assert sol.max_constraint_violation <= 1e-6  # 1.9e-10 measured (the AoA bound included)
+
+
+def test_discretization_keeps_the_quaternion_norm_as_the_exact_flow_does():
+    # One interval of K = 5 over 76 s with a fast rotation: raw RK4 (2 substeps) drifts off |q|.
+    prob = PaperProblem()
+    rng = np.random.default_rng(3)
+    X, U = _random_state(rng, 5)
+    X[:, 10:13] = 0.2 * rng.normal(size=(5, 3))  # ~0.2 rad/s, ~4 rad over a 19 s interval
+    U[:, 3:6] = rng.normal(size=(5, 3))  # ~1 N m
+    X[2, 6:10] *= 1.1  # a reference off the unit sphere: the propagated norm follows q_k's own
+    kw = dict(hold="foh", free_final_time=False, substeps=2)
+    raw = discretize(prob.dynamics, prob.jacobians, X, U, 76.0, **kw)
+    d = prob.discretize(X, U, 76.0, **kw)
+    qn = np.linalg.norm(d.x_prop[:, 6:10], axis=1)
+    assert np.allclose(qn, np.linalg.norm(X[:-1, 6:10], axis=1), rtol=1e-12)
+    assert np.max(np.abs(np.linalg.norm(raw.x_prop[:, 6:10], axis=1) - qn)) > 1e-3  # RK4 alone drifts
+    # same attitude (direction of q), same everything else, and the model still reproduces x_prop
+    q_raw = raw.x_prop[:, 6:10] / np.linalg.norm(raw.x_prop[:, 6:10], axis=1, keepdims=True)
+    assert np.allclose(d.x_prop[:, 6:10] / qn[:, None], q_raw, atol=1e-14)
+    assert np.array_equal(np.delete(d.x_prop, np.s_[6:10], axis=1), np.delete(raw.x_prop, np.s_[6:10], axis=1))
+    model = (np.einsum("kij,kj->ki", d.A, X[:-1]) + np.einsum("kij,kj->ki", d.Bm, U[:-1])
+             + np.einsum("kij,kj->ki", d.Bp, U[1:]) + d.w)
+    assert np.allclose(model, d.x_prop, atol=1e-10)
 
 
 def test_sensitivity_cases_are_the_papers_13():
