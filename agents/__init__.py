@@ -16,6 +16,9 @@ from .unguided import UnguidedPolicy
 register_policy("unguided", lambda env, **kw: UnguidedPolicy(env, **kw))
 register_policy("homing", lambda env, **kw: __import__("agents.homing", fromlist=["HomingPolicy"]).HomingPolicy(env, **kw))
 register_policy("expert", lambda env, **kw: __import__("agents.expert", fromlist=["SCvxExpert"]).SCvxExpert(env, **kw))
+# an analysis bound, not a deployable policy: the expert told the simulator's true wind
+register_policy("expert-true-wind",
+                lambda env, **kw: __import__("agents.expert", fromlist=["TrueWindExpert"]).TrueWindExpert(env, **kw))
 register_policy("ppo", lambda env, **kw: load_ppo(env, **kw))
 register_policy("residual", lambda env, **kw: load_residual(env, **kw))
 

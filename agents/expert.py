@@ -261,6 +261,11 @@ class SCvxExpert:
             P = 0.5 * (P + P.T)
         return gains
 
+    def _estimate_wind(self, ep: _Episode, x: np.ndarray, base, dt: float, nsub: int, first: bool) -> None:
+        """Update ``ep.wind.w`` from the new observed state x (the Kalman filter; none at the start)."""
+        if not first:
+            ep.wind.update(ep.x, ep.u, x, base.model.p, dt, nsub)
+
     def _act(self, i: int, obs: np.ndarray, new: bool) -> np.ndarray:
         ep = self._episodes[i]
         base = self._base()
@@ -270,9 +275,10 @@ class SCvxExpert:
         if new:
             ep.__init__()
             ep.wind = WindEstimator(s)
+            self._estimate_wind(ep, x, base, dt, nsub, first=True)
             self._plan(ep, x, warm=False)
         else:
-            ep.wind.update(ep.x, ep.u, x, base.model.p, dt, nsub)
+            self._estimate_wind(ep, x, base, dt, nsub, first=False)
             ep.t += dt
             since = ep.t - ep.plan_t0
             if ep.t >= ep.next_replan - 1e-9 and ep.plan.t_f - since > s.min_time_to_go:
@@ -287,3 +293,30 @@ class SCvxExpert:
         u = np.clip(u, 0.0, 1.0)
         ep.x, ep.u = x, u
         return (2.0 * u - 1.0).astype(np.float32)
+
+
+class TrueWindExpert(SCvxExpert):
+    """The SCvx expert told the simulator's current wind instead of estimating it: an analysis
+    bound, **not a policy to deploy** (it reads hidden state; ``load_policy("expert-true-wind", env)``).
+
+    Everything else is the expert's: the same plans, re-plans and tracking, each plan assuming the
+    wind of its start time for the rest of the flight (no shear, no gust forecast). The gap between
+    the two on the same seeds is the part of the expert's miss that comes from its estimate of the
+    current wind. Measured on the paper's 13 cells x 20 seeds in titan wind it is none (paired
+    +0.15 m [-0.05, 0.35], ``docs/results/true_wind_paper_grid/``): the remaining miss comes from the
+    wind still to come. ``env`` must be the TitanParafoil env itself or a wrapper of it
+    (``env.unwrapped`` is read).
+    """
+
+    def __init__(self, env, *args, **kwargs) -> None:
+        from titan_env.env import TitanParafoilEnv
+
+        base = env.unwrapped if hasattr(env, "unwrapped") else env
+        if not isinstance(base, TitanParafoilEnv):
+            raise ValueError(f"TrueWindExpert: env {env!r} has no simulator wind to read; allowed: a "
+                             "TitanParafoil env (or a wrapper of one)")
+        super().__init__(env, *args, **kwargs)
+
+    def _estimate_wind(self, ep: _Episode, x: np.ndarray, base, dt: float, nsub: int, first: bool) -> None:
+        w = base._cur_wind  # the simulator's wind at the current state, ENU
+        ep.wind.w = np.array([w[1], w[0], -w[2]], dtype=float)  # NED, as the filter's estimate

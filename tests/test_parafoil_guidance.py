@@ -9,7 +9,7 @@ import pytest
 
 import titan_env  # noqa: F401
 from agents import load_policy
-from agents.expert import ExpertSettings, SCvxExpert, obs_to_state
+from agents.expert import ExpertSettings, SCvxExpert, TrueWindExpert, obs_to_state
 from guidance.parafoil import ParafoilGuidanceSettings, ParafoilPlanner, ParafoilProblem, propagate
 from guidance.scvx import check_jacobians
 from titan_env.core.dynamics import Model, derivative_batch
@@ -154,6 +154,20 @@ def test_settings_validation():
         ExpertSettings(replan_interval=-1.0)
     with pytest.raises(ValueError, match="replan_trust_region"):
         ExpertSettings(replan_trust_region="box")
+
+
+def test_true_wind_expert_reads_the_simulators_wind():
+    env = gym.make("TitanParafoil-v0", wind="titan")
+    expert = load_policy("expert-true-wind", env)
+    obs, _ = env.reset(seed=4)
+    expert.reset()
+    for _ in range(3):
+        obs, *_ = env.step(expert.predict(obs)[0])
+    expert.predict(obs)
+    w = env.unwrapped._cur_wind
+    np.testing.assert_array_equal(expert._episodes[0].wind.w, [w[1], w[0], -w[2]])
+    with pytest.raises(ValueError, match="no simulator wind"):
+        TrueWindExpert(object())
 
 
 def test_obs_to_state_inverts_the_observation():
