@@ -490,10 +490,12 @@ def _case_summary(sol: PaperSolution) -> dict[str, Any]:
 class PaperRunConfig:
     """What ``python -m guidance.paper`` runs. out: output directory; K: nodes; sensitivity:
     solve the 13 cases; printed_moment_bound: use the paper's M_min (infeasible) instead of the
-    variant M_min = 0; trust_region / hold / build: engine options."""
+    variant M_min = 0; trust_region / hold / build: engine options; max_iterations: i_max
+    (Table 3: 10)."""
 
     out: str
     K: int = 70
+    max_iterations: int = 10
     sensitivity: bool = True
     printed_moment_bound: bool = False
     trust_region: str = "penalized"
@@ -510,7 +512,7 @@ def run(config: PaperRunConfig, progress=None) -> dict[str, Any]:
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     settings = SCvxSettings(K=config.K, trust_region=config.trust_region, hold=config.hold,
-                            build=config.build)
+                            build=config.build, max_iterations=config.max_iterations)
     base = PaperParams(M_min=PRINTED_M_MIN if config.printed_moment_bound else 0.0)
     arg = moment_bound_infeasibility(replace(base, M_min=PRINTED_M_MIN), config.K)
     cases = sensitivity_cases(base) if config.sensitivity else [(1.0, 1.0, base)]
@@ -569,6 +571,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m guidance.paper", description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True, help="output directory")
     ap.add_argument("--K", type=int, default=70, help="temporal nodes (paper: 70)")
+    ap.add_argument("--max-iterations", type=int, default=10, help="SCvx iteration cap i_max (Table 3: 10)")
     ap.add_argument("--no-sensitivity", action="store_true", help="solve the nominal case only")
     ap.add_argument("--no-plots", action="store_true")
     ap.add_argument("--printed-moment-bound", action="store_true",
@@ -582,7 +585,7 @@ def main(argv: list[str] | None = None) -> int:
                         format="%(levelname)s %(name)s: %(message)s")
     cfg = PaperRunConfig(out=a.out, K=a.K, sensitivity=not a.no_sensitivity,
                          printed_moment_bound=a.printed_moment_bound, trust_region=a.trust_region,
-                         hold=a.hold, build=a.build, plots=not a.no_plots)
+                         hold=a.hold, build=a.build, plots=not a.no_plots, max_iterations=a.max_iterations)
     summary = run(cfg, progress=lambda s: print(s, flush=True))
     print(f"nominal: converged={summary['converged']} iterations={summary['iterations']} "
           f"|r_f|={summary['final_position_error_m']:.3e} m "

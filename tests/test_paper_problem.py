@@ -148,6 +148,12 @@ def test_cli_end_to_end(tmp_path):
     assert z["t"].shape == (K_FAST,) and z["r_I"].shape == (K_FAST, 3)
     assert z["q"].shape == (K_FAST, 4) and z["F_I"].shape == (K_FAST, 3)
     assert (out / "fig09_quaternion.png").exists() and (out / "scvx_convergence.png").exists()
+    main(["--out", str(tmp_path / "cap"), "--K", str(K_FAST), "--no-sensitivity", "--no-plots",
+          "--max-iterations", "2"])
+    capped = json.loads((tmp_path / "cap" / "summary.json").read_text())
+    assert capped["iterations"] == 2 and capped["settings"]["max_iterations"] == 2
+    with pytest.raises(ValueError, match="max_iterations"):
+        main(["--out", str(tmp_path / "bad"), "--K", str(K_FAST), "--no-sensitivity", "--max-iterations", "0"])
 
 
 @pytest.mark.slow
