@@ -22,10 +22,11 @@ def test_shipped_model_loads_and_acts(name):
         obs, *_ = env.step(action)
 
 
-def test_candidate_residual_loads_from_its_folder():
-    """models/candidates/residual_replanning (not shipped, docs/agents.md) loads by path and acts."""
+@pytest.mark.parametrize("name", ["residual_replanning", "residual_replanning_std2"])
+def test_candidate_residual_loads_from_its_folder(name):
+    """models/candidates/<name> (not shipped, docs/agents.md) loads by path and acts."""
     from pathlib import Path
-    path = Path(__file__).resolve().parents[1] / "models" / "candidates" / "residual_replanning"
+    path = Path(__file__).resolve().parents[1] / "models" / "candidates" / name
     env = gym.make("TitanParafoil-v0", wind="none")
     policy = load_policy("residual", env, path=str(path))
     obs, _ = env.reset(seed=0)
