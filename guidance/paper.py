@@ -33,7 +33,8 @@ from typing import Any, Mapping
 import cvxpy as cp
 import numpy as np
 
-from guidance.discretize import Discretization, discretize, propagate
+from guidance.discretize import Discretization, propagate
+from guidance.discretize import discretize as rk4_discretize
 from guidance.scvx import Scaling, SCvxResult, SCvxSettings, SCvxSolver
 
 logger = logging.getLogger(__name__)
@@ -219,12 +220,12 @@ class PaperProblem:
         with the rotation per interval: ~1e-5 over the 4 s intervals of K = 20). The linearised
         kinematics conserve q_ref . dq too, so a radial defect |q_prop| - |q_k+1| cannot be
         removed by any small step; the subproblem removed it by large excursions of the attitude
-        near the end (steps of 0.03 to 0.3 every few iterations at K = 20). The propagated
+        near the end (steps of 0.07 to 0.25 every other iteration at K = 20). The propagated
         quaternion is therefore rescaled to the norm of q_k, the value of the exact flow, and the
         affine term w shifted by the same amount, so the model still reproduces x_prop.
         """
-        d = discretize(self.dynamics, self.jacobians, X, U, sigma, hold=hold, free_final_time=free_final_time,
-                       substeps=substeps)
+        d = rk4_discretize(self.dynamics, self.jacobians, X, U, sigma, hold=hold,
+                           free_final_time=free_final_time, substeps=substeps)
         q_prop = d.x_prop[:, 6:10]
         scale = np.linalg.norm(X[:-1, 6:10], axis=1) / np.linalg.norm(q_prop, axis=1)
         shift = q_prop * (scale[:, None] - 1.0)
