@@ -16,8 +16,16 @@ import logging
 import shlex
 import sys
 
-from agents.evaluation import BACKENDS, DEFAULT_POLICIES, GRIDS, WINDS, EvalConfig, build_report, check_policies, \
-    run_evaluation
+from agents.evaluation import (
+    BACKENDS,
+    DEFAULT_POLICIES,
+    GRIDS,
+    WINDS,
+    EvalConfig,
+    build_report,
+    check_policies,
+    run_evaluation,
+)
 
 
 def _positive_int(name: str):
@@ -29,13 +37,16 @@ def _positive_int(name: str):
         if value < 1:
             raise argparse.ArgumentTypeError(f"--{name} = {value}; allowed: an integer >= 1")
         return value
+
     return parse
 
 
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--policies", help=f"comma-separated policy names (default: those of {','.join(DEFAULT_POLICIES)} "
-                   "that are available)")
+    p.add_argument(
+        "--policies",
+        help=f"comma-separated policy names (default: those of {','.join(DEFAULT_POLICIES)} that are available)",
+    )
     p.add_argument("--grid", default="paper", help=f"one of {', '.join(GRIDS)} (default: paper)")
     p.add_argument("--wind", default="titan", help=f"one of {', '.join(WINDS)} (default: titan)")
     p.add_argument("--seeds", type=_positive_int("seeds"), default=3, help="seeds per cell (default: 3)")
@@ -72,8 +83,17 @@ def main(argv=None) -> int:
         policies = tuple(p.strip() for p in args.policies.split(",") if p.strip())
     extra = {} if args.workers is None else {"workers": args.workers}
     try:
-        config = EvalConfig(policies=policies, grid=args.grid, wind=args.wind, seeds=args.seeds, backend=args.backend,
-                            base_seed=args.base_seed, out=args.out, command=command, **extra)
+        config = EvalConfig(
+            policies=policies,
+            grid=args.grid,
+            wind=args.wind,
+            seeds=args.seeds,
+            backend=args.backend,
+            base_seed=args.base_seed,
+            out=args.out,
+            command=command,
+            **extra,
+        )
     except ValueError as exc:
         sys.exit(f"error: {exc}")
 
@@ -101,7 +121,10 @@ def main(argv=None) -> int:
     for policy in config.policies:
         sub = df[(df["policy"] == policy) & (df["failed"] == 0)]["miss_distance"]
         if len(sub):
-            print(f"  {policy:>10s}: median miss {sub.median():7.2f} m, mean {sub.mean():7.2f} m, worst {sub.max():7.2f} m")
+            print(
+                f"  {policy:>10s}: median miss {sub.median():7.2f} m, mean {sub.mean():7.2f} m, "
+                f"worst {sub.max():7.2f} m"
+            )
     return 0
 
 

@@ -26,19 +26,41 @@ def parse_args(argv=None) -> TrainConfig:
     p.add_argument("--wind", choices=WINDS, default="titan")
     p.add_argument("--start", choices=STARTS, default="random", help="training start distribution")
     p.add_argument("--out", default="runs", help="parent directory of the run directory")
-    p.add_argument("--prior", default="expert",
-                   help="residual's prior, a registered policy name (default: the SCvx expert; "
-                        "--prior-kwarg replan_interval=null makes it plan once per episode)")
-    p.add_argument("--prior-kwarg", action="append", default=[], metavar="KEY=VALUE",
-                   help="keyword for the prior's factory, e.g. replan_interval=null (repeatable)")
+    p.add_argument(
+        "--prior",
+        default="expert",
+        help="residual's prior, a registered policy name (default: the SCvx expert; "
+        "--prior-kwarg replan_interval=null makes it plan once per episode)",
+    )
+    p.add_argument(
+        "--prior-kwarg",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="keyword for the prior's factory, e.g. replan_interval=null (repeatable)",
+    )
     p.add_argument("--residual-scale", type=float, default=None)
     p.add_argument("--hyperparams-file", default=str(HYPERPARAMS_FILE))
-    p.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE",
-                   help="override hyperparameters of the YAML entry, e.g. learning_rate=1e-4 n_steps=512")
-    p.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
-                   help="TitanParafoil-v0 option, e.g. max_time=100 (repeatable)")
-    p.add_argument("--critic-warmup-steps", type=int, default=0,
-                   help="zero-residual env steps to fit the critic on before training (residual; 0: off)")
+    p.add_argument(
+        "--hyperparams",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override hyperparameters of the YAML entry, e.g. learning_rate=1e-4 n_steps=512",
+    )
+    p.add_argument(
+        "--env-kwarg",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="TitanParafoil-v0 option, e.g. max_time=100 (repeatable)",
+    )
+    p.add_argument(
+        "--critic-warmup-steps",
+        type=int,
+        default=0,
+        help="zero-residual env steps to fit the critic on before training (residual; 0: off)",
+    )
     p.add_argument("--critic-warmup-epochs", type=int, default=10)
     p.add_argument("--eval-freq", type=int, default=50_000, help="env steps between evaluations (0: off)")
     p.add_argument("--eval-episodes", type=int, default=13, help="episodes per evaluation (13 paper cells)")
@@ -52,15 +74,32 @@ def parse_args(argv=None) -> TrainConfig:
     p.add_argument("-v", "--verbose", type=int, default=0, help="SB3 verbosity (0, 1, 2)")
     a = p.parse_args(argv)
     return TrainConfig(
-        agent=a.agent, timesteps=a.timesteps, seed=a.seed, n_envs=a.n_envs, wind=a.wind, start=a.start, out=a.out,
-        prior=a.prior, prior_kwargs=parse_assignments(a.prior_kwarg, "--prior-kwarg"),
-        residual_scale=a.residual_scale, hyperparams_file=a.hyperparams_file,
+        agent=a.agent,
+        timesteps=a.timesteps,
+        seed=a.seed,
+        n_envs=a.n_envs,
+        wind=a.wind,
+        start=a.start,
+        out=a.out,
+        prior=a.prior,
+        prior_kwargs=parse_assignments(a.prior_kwarg, "--prior-kwarg"),
+        residual_scale=a.residual_scale,
+        hyperparams_file=a.hyperparams_file,
         hyperparams=parse_assignments(a.hyperparams, "--hyperparams"),
-        env_kwargs=parse_assignments(a.env_kwarg, "--env-kwarg"), critic_warmup_steps=a.critic_warmup_steps,
-        critic_warmup_epochs=a.critic_warmup_epochs, eval_freq=a.eval_freq, eval_episodes=a.eval_episodes,
-        checkpoint_freq=a.checkpoint_freq, resume=a.resume, vec_env=a.vec_env, device=a.device,
+        env_kwargs=parse_assignments(a.env_kwarg, "--env-kwarg"),
+        critic_warmup_steps=a.critic_warmup_steps,
+        critic_warmup_epochs=a.critic_warmup_epochs,
+        eval_freq=a.eval_freq,
+        eval_episodes=a.eval_episodes,
+        checkpoint_freq=a.checkpoint_freq,
+        resume=a.resume,
+        vec_env=a.vec_env,
+        device=a.device,
         torch_threads=a.torch_threads or None,
-        progress_bar=not a.no_progress_bar, tensorboard=not a.no_tensorboard, verbose=a.verbose)
+        progress_bar=not a.no_progress_bar,
+        tensorboard=not a.no_tensorboard,
+        verbose=a.verbose,
+    )
 
 
 def main(argv=None) -> int:

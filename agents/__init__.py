@@ -5,26 +5,42 @@ Importing this package also registers the Gymnasium id ``TitanParafoilResidual-v
 the residual agent, :func:`agents.residual.make_residual_env`).
 """
 
-from gymnasium.envs.registration import register as _register_env, registry as _env_registry
+from gymnasium.envs.registration import register as _register_env
+from gymnasium.envs.registration import registry as _env_registry
 
 from .learned import LearnedPolicy, LearnedResidualPolicy, load_ppo, load_residual
 from .registry import available_policies, load_policy, register_policy
-from .residual import (RESIDUAL_ENV_ID, ResidualWrapper, make_residual_env, make_residual_ppo,
-                       warm_up_critic)
+from .residual import RESIDUAL_ENV_ID, ResidualWrapper, make_residual_env, make_residual_ppo, warm_up_critic
 from .unguided import UnguidedPolicy
 
 register_policy("unguided", lambda env, **kw: UnguidedPolicy(env, **kw))
-register_policy("homing", lambda env, **kw: __import__("agents.homing", fromlist=["HomingPolicy"]).HomingPolicy(env, **kw))
+register_policy(
+    "homing", lambda env, **kw: __import__("agents.homing", fromlist=["HomingPolicy"]).HomingPolicy(env, **kw)
+)
 register_policy("expert", lambda env, **kw: __import__("agents.expert", fromlist=["SCvxExpert"]).SCvxExpert(env, **kw))
 # an analysis bound, not a deployable policy: the expert told the simulator's true wind
-register_policy("expert-true-wind",
-                lambda env, **kw: __import__("agents.expert", fromlist=["TrueWindExpert"]).TrueWindExpert(env, **kw))
+register_policy(
+    "expert-true-wind",
+    lambda env, **kw: __import__("agents.expert", fromlist=["TrueWindExpert"]).TrueWindExpert(env, **kw),
+)
 register_policy("ppo", lambda env, **kw: load_ppo(env, **kw))
 register_policy("residual", lambda env, **kw: load_residual(env, **kw))
 
 if RESIDUAL_ENV_ID not in _env_registry:
     _register_env(id=RESIDUAL_ENV_ID, entry_point="agents.residual:make_residual_env")
 
-__all__ = ["available_policies", "load_policy", "register_policy", "UnguidedPolicy", "LearnedPolicy",
-           "LearnedResidualPolicy", "RESIDUAL_ENV_ID", "ResidualWrapper", "load_ppo", "load_residual",
-           "make_residual_env", "make_residual_ppo", "warm_up_critic"]
+__all__ = [
+    "available_policies",
+    "load_policy",
+    "register_policy",
+    "UnguidedPolicy",
+    "LearnedPolicy",
+    "LearnedResidualPolicy",
+    "RESIDUAL_ENV_ID",
+    "ResidualWrapper",
+    "load_ppo",
+    "load_residual",
+    "make_residual_env",
+    "make_residual_ppo",
+    "warm_up_critic",
+]

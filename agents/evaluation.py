@@ -24,9 +24,9 @@ import math
 import os
 import time
 import traceback
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -41,10 +41,26 @@ SUCCESS_RADII = (1.0, 5.0, 10.0)  # [m]
 REFERENCE_POLICY = "expert"
 KEY = ("policy", "r0_scale", "v0_scale", "seed")
 COLUMNS = (
-    "policy", "r0_scale", "v0_scale", "seed", "episode_seed", "wind",
-    "miss_distance", "touchdown_speed", "control_effort", "flight_time", "upwind_heading_error",
-    "final_e", "final_n", "final_u", "touched_down", "failed", "error",
-    "wall_time", "planner_time", "policy_stats",
+    "policy",
+    "r0_scale",
+    "v0_scale",
+    "seed",
+    "episode_seed",
+    "wind",
+    "miss_distance",
+    "touchdown_speed",
+    "control_effort",
+    "flight_time",
+    "upwind_heading_error",
+    "final_e",
+    "final_n",
+    "final_u",
+    "touched_down",
+    "failed",
+    "error",
+    "wall_time",
+    "planner_time",
+    "policy_stats",
 )
 # Columns that depend on the seeds only (not on the machine's speed): compared for reproducibility.
 DETERMINISTIC_COLUMNS = tuple(c for c in COLUMNS if c not in ("wall_time", "planner_time", "policy_stats"))
@@ -127,6 +143,7 @@ class EvalConfig:
 
 # -- seeds, cells, tasks -------------------------------------------------------------------------
 
+
 def episode_seed(base_seed: int, r0_scale: float, v0_scale: float, seed_index: int) -> int:
     """The env seed of (cell, seed index): independent of the policy, worker count and grid."""
     key = (int(round(r0_scale * 10000)), int(round(v0_scale * 10000)), int(seed_index))
@@ -168,15 +185,29 @@ class Task:
 def make_tasks(config: EvalConfig) -> list[Task]:
     cells = grid_cells(config.grid)
     traj = set(trajectory_cells(cells))
-    return [Task(p, r, v, s, episode_seed(config.base_seed, r, v, s), config.wind, float(config.max_time),
-                 (r, v) in traj and s in config.trajectory_seeds)
-            for p in config.policies for (r, v) in cells for s in range(config.seeds)]
+    return [
+        Task(
+            p,
+            r,
+            v,
+            s,
+            episode_seed(config.base_seed, r, v, s),
+            config.wind,
+            float(config.max_time),
+            (r, v) in traj and s in config.trajectory_seeds,
+        )
+        for p in config.policies
+        for (r, v) in cells
+        for s in range(config.seeds)
+    ]
 
 
 # -- policies ------------------------------------------------------------------------------------
 
+
 def make_env(wind: str = "none", max_time: float = 200.0):
     import gymnasium as gym
+
     import titan_env  # noqa: F401  (registers the id)
 
     return gym.make("TitanParafoil-v0", wind=wind, max_time=max_time)
@@ -196,26 +227,42 @@ def check_policies(names: Iterable[str], env=None) -> dict[str, str]:
             continue
         try:
             agents.load_policy(name, env)
-        except Exception as exc:  # noqa: BLE001  (any load failure is reported by name)
+        except Exception as exc:
             problems[name] = f"fails to load: {type(exc).__name__}: {exc}"
     return problems
 
 
 # -- one episode ---------------------------------------------------------------------------------
 
+
 def run_episode(env, policy, task: Task) -> tuple[dict, np.ndarray | None]:
     """Fly one episode; never raises for policy or numerical failures (they are recorded)."""
     row = {c: math.nan for c in COLUMNS}
-    row.update(policy=task.policy, r0_scale=task.r0_scale, v0_scale=task.v0_scale, seed=task.seed,
-               episode_seed=task.episode_seed, wind=task.wind, touched_down=0, failed=0, error="",
-               policy_stats="")
+    row.update(
+        policy=task.policy,
+        r0_scale=task.r0_scale,
+        v0_scale=task.v0_scale,
+        seed=task.seed,
+        episode_seed=task.episode_seed,
+        wind=task.wind,
+        touched_down=0,
+        failed=0,
+        error="",
+        policy_stats="",
+    )
     points: list = []
     start = time.perf_counter()
     info: dict = {}
     try:
-        obs, info = env.reset(seed=task.episode_seed,
-                              options={"r0_scale": task.r0_scale, "v0_scale": task.v0_scale, "wind": task.wind,
-                                       "max_time": task.max_time})
+        obs, info = env.reset(
+            seed=task.episode_seed,
+            options={
+                "r0_scale": task.r0_scale,
+                "v0_scale": task.v0_scale,
+                "wind": task.wind,
+                "max_time": task.max_time,
+            },
+        )
         if callable(getattr(policy, "reset", None)):
             policy.reset()
         if task.record_trajectory:
@@ -227,12 +274,16 @@ def run_episode(env, policy, task: Task) -> tuple[dict, np.ndarray | None]:
             if task.record_trajectory:
                 points.append((info["time"], *info["position_enu"]))
         if terminated:
-            row.update(touched_down=1, miss_distance=float(info["miss_distance"]),
-                       touchdown_speed=float(info["touchdown_speed"]), control_effort=float(info["control_effort"]),
-                       upwind_heading_error=float(info["upwind_heading_error"]))
+            row.update(
+                touched_down=1,
+                miss_distance=float(info["miss_distance"]),
+                touchdown_speed=float(info["touchdown_speed"]),
+                control_effort=float(info["control_effort"]),
+                upwind_heading_error=float(info["upwind_heading_error"]),
+            )
         else:
             row.update(failed=1, error=f"no touchdown within max_time = {task.max_time} s")
-    except Exception as exc:  # noqa: BLE001  (a failing episode is recorded; the run carries on)
+    except Exception as exc:
         row.update(failed=1, error=f"{type(exc).__name__}: {exc}"[:2000])
         logger.debug("episode %s failed:\n%s", task.key, traceback.format_exc())
     row["wall_time"] = time.perf_counter() - start
@@ -268,11 +319,20 @@ class EpisodeRunner:
         if policy is None:
             try:
                 policy = self._policies[(task.wind, task.policy)] = agents.load_policy(task.policy, env)
-            except Exception as exc:  # noqa: BLE001
+            except Exception as exc:
                 row = {c: math.nan for c in COLUMNS}
-                row.update(policy=task.policy, r0_scale=task.r0_scale, v0_scale=task.v0_scale, seed=task.seed,
-                           episode_seed=task.episode_seed, wind=task.wind, touched_down=0, failed=1,
-                           error=f"policy failed to load: {type(exc).__name__}: {exc}", policy_stats="")
+                row.update(
+                    policy=task.policy,
+                    r0_scale=task.r0_scale,
+                    v0_scale=task.v0_scale,
+                    seed=task.seed,
+                    episode_seed=task.episode_seed,
+                    wind=task.wind,
+                    touched_down=0,
+                    failed=1,
+                    error=f"policy failed to load: {type(exc).__name__}: {exc}",
+                    policy_stats="",
+                )
                 return row, None
         return run_episode(env, policy, task)
 
@@ -292,6 +352,7 @@ def _run_in_worker(task: Task):
 
 
 # -- results file --------------------------------------------------------------------------------
+
 
 def _format(value) -> str:
     if isinstance(value, float):
@@ -321,10 +382,16 @@ class ResultsWriter:
 
 def read_results(path: str | Path) -> pd.DataFrame:
     """results.csv as a DataFrame (exact float round trip), sorted by policy, cell and seed."""
-    exact = {"float_precision": "round_trip"} if int(pd.__version__.split(".")[0]) < 3 else {}  # exact by default from 3
-    df = pd.read_csv(path, **exact, keep_default_na=False,
-                     na_values={c: [""] for c in COLUMNS if c not in ("error", "policy_stats", "policy", "wind")},
-                     dtype={"policy": str, "wind": str, "error": str, "policy_stats": str})
+    exact = (
+        {"float_precision": "round_trip"} if int(pd.__version__.split(".")[0]) < 3 else {}
+    )  # exact by default from 3
+    df = pd.read_csv(
+        path,
+        **exact,
+        keep_default_na=False,
+        na_values={c: [""] for c in COLUMNS if c not in ("error", "policy_stats", "policy", "wind")},
+        dtype={"policy": str, "wind": str, "error": str, "policy_stats": str},
+    )
     missing = [c for c in KEY if c not in df.columns]
     if missing:
         raise ValueError(f"{path} lacks the column(s) {missing}; is it a results.csv of evaluate.py?")
@@ -336,9 +403,12 @@ def sort_results(df: pd.DataFrame, policy_order: Sequence[str] | None = None) ->
     order = list(policy_order) if policy_order else sorted(df["policy"].unique())
     order += sorted(set(df["policy"]) - set(order))
     rank = {p: i for i, p in enumerate(order)}
-    return (df.assign(_rank=df["policy"].map(rank))
-              .sort_values(["_rank", "r0_scale", "v0_scale", "seed"], kind="mergesort")
-              .drop(columns="_rank").reset_index(drop=True))
+    return (
+        df.assign(_rank=df["policy"].map(rank))
+        .sort_values(["_rank", "r0_scale", "v0_scale", "seed"], kind="mergesort")
+        .drop(columns="_rank")
+        .reset_index(drop=True)
+    )
 
 
 def _load_trajectories(path: Path) -> dict[str, np.ndarray]:
@@ -361,6 +431,7 @@ def trajectory_key(policy: str, r0_scale: float, v0_scale: float, seed: int) -> 
 
 # -- the run ---------------------------------------------------------------------------------------
 
+
 def prepare_output(config: EvalConfig) -> Path:
     """Create DIR and write config.json, or check that an existing DIR was made with the same
     result-affecting settings (``RESULT_FIELDS``)."""
@@ -374,18 +445,23 @@ def prepare_output(config: EvalConfig) -> Path:
         diff = {k: (old_fields.get(k), new_fields[k]) for k in new_fields if old_fields.get(k) != new_fields[k]}
         if diff:
             detail = "; ".join(f"{k}: {a!r} there, {b!r} now" for k, (a, b) in diff.items())
-            raise ValueError(f"{out} holds a run with a different configuration ({detail}); "
-                             "use another --out or the same settings to resume")
+            raise ValueError(
+                f"{out} holds a run with a different configuration ({detail}); "
+                "use another --out or the same settings to resume"
+            )
     elif (out / "results.csv").exists():
         raise ValueError(f"{out} holds a results.csv without config.json; refusing to resume into it")
-    record = {"config": config.to_dict(), "result_fields": config.result_fields(),
-              "command": config.command}
+    record = {"config": config.to_dict(), "result_fields": config.result_fields(), "command": config.command}
     path.write_text(json.dumps(record, indent=2))
     return out
 
 
-def run_evaluation(config: EvalConfig, progress: Callable[[dict], None] | None = None,
-                   worker_setup: Callable[[], None] | None = None, report: bool = True) -> pd.DataFrame:
+def run_evaluation(
+    config: EvalConfig,
+    progress: Callable[[dict], None] | None = None,
+    worker_setup: Callable[[], None] | None = None,
+    report: bool = True,
+) -> pd.DataFrame:
     """Run (or resume) the evaluation; returns all rows of results.csv, sorted.
 
     progress: called with each finished row (and once with ``{"total": n, "done": k}`` first);
@@ -393,8 +469,11 @@ def run_evaluation(config: EvalConfig, progress: Callable[[dict], None] | None =
     policies (e.g. to register a test policy); report: also call :func:`build_report`.
     Raises ValueError up front if a policy is not registered or does not load.
     """
-    problems = check_policies(config.policies, make_env(config.wind, config.max_time)) if worker_setup is None \
+    problems = (
+        check_policies(config.policies, make_env(config.wind, config.max_time))
+        if worker_setup is None
         else _check_with_setup(config, worker_setup)
+    )
     if problems:
         detail = "; ".join(f"{k}: {v}" for k, v in problems.items())
         raise ValueError(f"cannot evaluate policies {sorted(problems)}: {detail}")
@@ -454,8 +533,9 @@ def _execute(tasks: list[Task], config: EvalConfig, worker_setup):
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = mp.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(config.workers, len(tasks)), mp_context=ctx,
-                             initializer=_init_worker, initargs=(worker_setup,)) as pool:
+    with ProcessPoolExecutor(
+        max_workers=min(config.workers, len(tasks)), mp_context=ctx, initializer=_init_worker, initargs=(worker_setup,)
+    ) as pool:
         futures = [pool.submit(_run_in_worker, t) for t in tasks]
         try:
             for fut in as_completed(futures):
@@ -506,6 +586,7 @@ def _execute_ray(tasks: list[Task], config: EvalConfig, worker_setup):
 
 # -- statistics ------------------------------------------------------------------------------------
 
+
 def miss_statistics(miss, failed=None, radii: Sequence[float] = SUCCESS_RADII) -> dict:
     """Median, mean, 95th percentile, worst and CEP50 of the miss distances [m] of the episodes that
     did not fail, and the success rates within each radius over all episodes (a failed episode
@@ -516,8 +597,13 @@ def miss_statistics(miss, failed=None, radii: Sequence[float] = SUCCESS_RADII) -
     n = int(miss.size)
     out = {"n": n, "n_failed": int(n - ok.size)}
     if ok.size:
-        out.update(median=float(np.median(ok)), mean=float(np.mean(ok)), p95=float(np.percentile(ok, 95)),
-                   worst=float(np.max(ok)), cep50=float(np.median(ok)))
+        out.update(
+            median=float(np.median(ok)),
+            mean=float(np.mean(ok)),
+            p95=float(np.percentile(ok, 95)),
+            worst=float(np.max(ok)),
+            cep50=float(np.median(ok)),
+        )
     else:
         out.update(median=math.nan, mean=math.nan, p95=math.nan, worst=math.nan, cep50=math.nan)
     for r in radii:
@@ -525,8 +611,9 @@ def miss_statistics(miss, failed=None, radii: Sequence[float] = SUCCESS_RADII) -
     return out
 
 
-def bootstrap_ci(values, statistic: Callable = np.mean, n_samples: int = 2000, seed: int = 0,
-                 level: float = 0.95) -> tuple[float, float]:
+def bootstrap_ci(
+    values, statistic: Callable = np.mean, n_samples: int = 2000, seed: int = 0, level: float = 0.95
+) -> tuple[float, float]:
     """Percentile bootstrap confidence interval of ``statistic`` (a numpy reduction taking
     ``axis``), reproducible with ``seed``. NaNs are dropped; an empty input gives (nan, nan)."""
     x = np.asarray(values, dtype=float)
@@ -557,25 +644,35 @@ def _cell_name(r0: float, v0: float) -> str:
     return f"r0={r0:g},v0={v0:g}"
 
 
-def summarize(df: pd.DataFrame, n_samples: int = 2000, seed: int = 0,
-              reference: str = REFERENCE_POLICY) -> dict:
+def summarize(df: pd.DataFrame, n_samples: int = 2000, seed: int = 0, reference: str = REFERENCE_POLICY) -> dict:
     """The summary.json content: per policy overall and per cell statistics with bootstrap CIs of
     the median and the mean, and paired differences against ``reference`` if it is present."""
+
     def block(sub: pd.DataFrame) -> dict:
         s = miss_statistics(sub["miss_distance"], sub["failed"])
         ok = sub.loc[sub["failed"] == 0, "miss_distance"].to_numpy(float)
         s["median_ci95"] = list(bootstrap_ci(ok, np.median, n_samples, seed))
         s["mean_ci95"] = list(bootstrap_ci(ok, np.mean, n_samples, seed))
-        for col in ("touchdown_speed", "control_effort", "flight_time", "upwind_heading_error", "wall_time",
-                    "planner_time"):
+        for col in (
+            "touchdown_speed",
+            "control_effort",
+            "flight_time",
+            "upwind_heading_error",
+            "wall_time",
+            "planner_time",
+        ):
             vals = sub.loc[sub["failed"] == 0, col].to_numpy(float)
             vals = vals[np.isfinite(vals)]
             s[f"mean_{col}"] = float(vals.mean()) if vals.size else math.nan
         return s
 
     policies = list(dict.fromkeys(df["policy"]))
-    summary: dict = {"policies": {}, "paired_vs_" + reference: None,
-                     "n_episodes": int(len(df)), "bootstrap": {"samples": n_samples, "seed": seed}}
+    summary: dict = {
+        "policies": {},
+        "paired_vs_" + reference: None,
+        "n_episodes": int(len(df)),
+        "bootstrap": {"samples": n_samples, "seed": seed},
+    }
     for p in policies:
         sub = df[df["policy"] == p]
         cells = {}
@@ -589,11 +686,13 @@ def summarize(df: pd.DataFrame, n_samples: int = 2000, seed: int = 0,
             if p == reference:
                 continue
             d = diffs.loc[diffs["policy"] == p, "difference"].to_numpy(float)
-            paired[p] = {"n_pairs": int(d.size),
-                         "mean": float(d.mean()) if d.size else math.nan,
-                         "median": float(np.median(d)) if d.size else math.nan,
-                         "mean_ci95": list(bootstrap_ci(d, np.mean, n_samples, seed)),
-                         "median_ci95": list(bootstrap_ci(d, np.median, n_samples, seed))}
+            paired[p] = {
+                "n_pairs": int(d.size),
+                "mean": float(d.mean()) if d.size else math.nan,
+                "median": float(np.median(d)) if d.size else math.nan,
+                "mean_ci95": list(bootstrap_ci(d, np.mean, n_samples, seed)),
+                "median_ci95": list(bootstrap_ci(d, np.median, n_samples, seed)),
+            }
         summary["paired_vs_" + reference] = paired
     return summary
 
@@ -609,6 +708,7 @@ def _json_clean(obj):
 
 
 # -- report ----------------------------------------------------------------------------------------
+
 
 def build_report(out_dir: str | Path) -> dict:
     """Rebuild summary.json, report.md and every plot in ``out_dir`` from results.csv (and
@@ -643,34 +743,53 @@ def render_markdown(df: pd.DataFrame, summary: dict, cfg: dict, figures: list[st
     """report.md from the results table and its summary (pure)."""
     lines = ["# Landing evaluation", ""]
     if cfg:
-        lines += [f"Grid `{cfg.get('grid')}`, wind `{cfg.get('wind')}`, {cfg.get('seeds')} seed(s) per cell, "
-                  f"base seed {cfg.get('base_seed')}; {len(df)} episodes.", ""]
+        lines += [
+            f"Grid `{cfg.get('grid')}`, wind `{cfg.get('wind')}`, {cfg.get('seeds')} seed(s) per cell, "
+            f"base seed {cfg.get('base_seed')}; {len(df)} episodes.",
+            "",
+        ]
         if cfg.get("command"):
             lines += [f"Command: `{cfg['command']}`", ""]
-    lines += ["Miss distance [m] over all cells (failed episodes excluded from the miss statistics, counted "
-              "as misses in the success rates; 95 % percentile-bootstrap CIs).", "",
-              "| policy | n | failed | median [CI] | mean [CI] | p95 | worst | CEP50 | <=1 m | <=5 m | <=10 m "
-              "| touchdown speed [m/s] | effort [s] |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines += [
+        "Miss distance [m] over all cells (failed episodes excluded from the miss statistics, counted "
+        "as misses in the success rates; 95 % percentile-bootstrap CIs).",
+        "",
+        "| policy | n | failed | median [CI] | mean [CI] | p95 | worst | CEP50 | <=1 m | <=5 m | <=10 m "
+        "| touchdown speed [m/s] | effort [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for p, s in summary["policies"].items():
         o = s["overall"]
-        lines.append(f"| {p} | {o['n']} | {o['n_failed']} | {_fmt(o['median'])} {_ci(o['median_ci95'])} | "
-                     f"{_fmt(o['mean'])} {_ci(o['mean_ci95'])} | {_fmt(o['p95'])} | {_fmt(o['worst'])} | "
-                     f"{_fmt(o['cep50'])} | {_fmt(o['success_1m'] * 100, 0)} % | {_fmt(o['success_5m'] * 100, 0)} % | "
-                     f"{_fmt(o['success_10m'] * 100, 0)} % | {_fmt(o['mean_touchdown_speed'])} | "
-                     f"{_fmt(o['mean_control_effort'])} |")
+        lines.append(
+            f"| {p} | {o['n']} | {o['n_failed']} | {_fmt(o['median'])} {_ci(o['median_ci95'])} | "
+            f"{_fmt(o['mean'])} {_ci(o['mean_ci95'])} | {_fmt(o['p95'])} | {_fmt(o['worst'])} | "
+            f"{_fmt(o['cep50'])} | {_fmt(o['success_1m'] * 100, 0)} % | {_fmt(o['success_5m'] * 100, 0)} % | "
+            f"{_fmt(o['success_10m'] * 100, 0)} % | {_fmt(o['mean_touchdown_speed'])} | "
+            f"{_fmt(o['mean_control_effort'])} |"
+        )
     paired = summary.get("paired_vs_" + REFERENCE_POLICY)
     if paired:
-        lines += ["", f"## Paired difference against `{REFERENCE_POLICY}` (miss minus expert's miss, same cell "
-                  "and seed) [m]", "", "| policy | pairs | mean [CI] | median [CI] |", "|---|---|---|---|"]
+        lines += [
+            "",
+            f"## Paired difference against `{REFERENCE_POLICY}` (miss minus expert's miss, same cell and seed) [m]",
+            "",
+            "| policy | pairs | mean [CI] | median [CI] |",
+            "|---|---|---|---|",
+        ]
         for p, d in paired.items():
-            lines.append(f"| {p} | {d['n_pairs']} | {_fmt(d['mean'])} {_ci(d['mean_ci95'])} | "
-                         f"{_fmt(d['median'])} {_ci(d['median_ci95'])} |")
+            lines.append(
+                f"| {p} | {d['n_pairs']} | {_fmt(d['mean'])} {_ci(d['mean_ci95'])} | "
+                f"{_fmt(d['median'])} {_ci(d['median_ci95'])} |"
+            )
     policies = list(summary["policies"])
     cells = sorted({(float(r), float(v)) for r, v in zip(df["r0_scale"], df["v0_scale"])})
-    lines += ["", "## Median miss per cell [m] (mean, worst in brackets)", "",
-              "| r0_scale | v0_scale | " + " | ".join(policies) + " |",
-              "|---|---|" + "---|" * len(policies)]
+    lines += [
+        "",
+        "## Median miss per cell [m] (mean, worst in brackets)",
+        "",
+        "| r0_scale | v0_scale | " + " | ".join(policies) + " |",
+        "|---|---|" + "---|" * len(policies),
+    ]
     for r0, v0 in cells:
         vals = []
         for p in policies:
@@ -679,8 +798,13 @@ def render_markdown(df: pd.DataFrame, summary: dict, cfg: dict, figures: list[st
         lines.append(f"| {r0:g} | {v0:g} | " + " | ".join(vals) + " |")
     failed = df[df["failed"] == 1]
     if len(failed):
-        lines += ["", f"## Failed episodes ({len(failed)})", "", "| policy | r0_scale | v0_scale | seed | error |",
-                  "|---|---|---|---|---|"]
+        lines += [
+            "",
+            f"## Failed episodes ({len(failed)})",
+            "",
+            "| policy | r0_scale | v0_scale | seed | error |",
+            "|---|---|---|---|---|",
+        ]
         for r in failed.head(50).itertuples():
             err = str(r.error).replace("|", "/").replace("\n", " ")[:200]
             lines.append(f"| {r.policy} | {r.r0_scale:g} | {r.v0_scale:g} | {r.seed} | {err} |")

@@ -8,9 +8,9 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
 
 logger = logging.getLogger(__name__)
 
@@ -78,12 +78,16 @@ def distribution(df: pd.DataFrame, policies: list[str], path_box: Path, path_cdf
     plt.close(fig)
 
 
-def trajectories_figure(trajectories: dict[str, np.ndarray], policies: list[str], r0: float, v0: float,
-                        seed: int, path: Path) -> bool:
+def trajectories_figure(
+    trajectories: dict[str, np.ndarray], policies: list[str], r0: float, v0: float, seed: int, path: Path
+) -> bool:
     from .evaluation import trajectory_key
 
-    found = [(p, trajectories[trajectory_key(p, r0, v0, seed)]) for p in policies
-             if trajectory_key(p, r0, v0, seed) in trajectories]
+    found = [
+        (p, trajectories[trajectory_key(p, r0, v0, seed)])
+        for p in policies
+        if trajectory_key(p, r0, v0, seed) in trajectories
+    ]
     if not found:
         return False
     fig = plt.figure(figsize=(11, 4.8))

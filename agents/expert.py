@@ -26,7 +26,9 @@ import numpy as np
 from guidance.parafoil import ParafoilGuidanceSettings, ParafoilPlanner, Plan
 from guidance.scvx import TRUST_REGIONS, SCvxSettings
 from titan_env.core.dynamics import Model, wind_sensitivity
-from titan_env.core.params import _check
+from titan_env.core.frames import enu_to_ned
+from titan_env.core.layout import obs_to_state
+from titan_env.core.validation import check_range
 
 logger = logging.getLogger(__name__)
 
@@ -69,30 +71,22 @@ class ExpertSettings:
 
     def __post_init__(self) -> None:
         if self.replan_trust_region not in TRUST_REGIONS:
-            raise ValueError(f"ExpertSettings.replan_trust_region = {self.replan_trust_region!r}; "
-                             f"allowed: {list(TRUST_REGIONS)}")
+            raise ValueError(
+                f"ExpertSettings.replan_trust_region = {self.replan_trust_region!r}; allowed: {list(TRUST_REGIONS)}"
+            )
         if self.replan_interval is not None:
-            _check(self, "replan_interval", 0.05, 1e4)
-        _check(self, "min_time_to_go", 0.0, 1e4)
-        _check(self, "final_replan_interval", 0.05, 1e4)
-        _check(self, "final_phase", 0.0, 1e4)
-        _check(self, "wind_prior_std", 0.0, 100.0, lo_open=True)
-        _check(self, "wind_walk_std", 0.0, 100.0)
-        _check(self, "drag_margin", 0.0, 1.0)
+            check_range(self, "replan_interval", 0.05, 1e4)
+        check_range(self, "min_time_to_go", 0.0, 1e4)
+        check_range(self, "final_replan_interval", 0.05, 1e4)
+        check_range(self, "final_phase", 0.0, 1e4)
+        check_range(self, "wind_prior_std", 0.0, 100.0, lo_open=True)
+        check_range(self, "wind_walk_std", 0.0, 100.0)
+        check_range(self, "drag_margin", 0.0, 1.0)
         if len(self.measurement_std) != 3 or not all(s > 0 for s in self.measurement_std):
-            raise ValueError(f"ExpertSettings.measurement_std = {self.measurement_std!r}; "
-                             "allowed: three positive numbers (position, velocity, rates)")
-
-
-def obs_to_state(obs: np.ndarray) -> np.ndarray:
-    """The simulator state (15,) NED/FRD from an observation (ENU position and velocity)."""
-    o = np.asarray(obs, dtype=np.float64)
-    x = np.empty(15)
-    x[0:3] = (o[1], o[0], -o[2])
-    x[3:6] = (o[4], o[3], -o[5])
-    x[6:10] = o[6:10] / np.linalg.norm(o[6:10])
-    x[10:15] = o[10:15]
-    return x
+            raise ValueError(
+                f"ExpertSettings.measurement_std = {self.measurement_std!r}; "
+                "allowed: three positive numbers (position, velocity, rates)"
+            )
 
 
 class WindEstimator:
@@ -144,9 +138,14 @@ class SCvxExpert:
     ``load_policy("expert", env, replan_interval=None)`` plans once per episode.
     """
 
-    def __init__(self, env, settings: ExpertSettings | None = None,
-                 guidance: ParafoilGuidanceSettings | None = None, scvx: SCvxSettings | None = None,
-                 **overrides) -> None:
+    def __init__(
+        self,
+        env,
+        settings: ExpertSettings | None = None,
+        guidance: ParafoilGuidanceSettings | None = None,
+        scvx: SCvxSettings | None = None,
+        **overrides,
+    ) -> None:
         self.env = env
         settings = settings or ExpertSettings()
         if overrides:  # e.g. load_policy("expert", env, replan_interval=None) for a cheap training prior
@@ -198,10 +197,12 @@ class SCvxExpert:
         if self._planner is None or key != self._planner_key:
             m = self.settings.drag_margin
             if m > 0:
-                model = Model.build(model.vehicle, dataclasses.replace(model.aero, CD0=model.aero.CD0 * (1 + m)),
-                                    model.atmosphere)
-            self._planner = ParafoilPlanner(model, self._guidance, self._scvx,
-                                            replan_trust_region=self.settings.replan_trust_region)
+                model = Model.build(
+                    model.vehicle, dataclasses.replace(model.aero, CD0=model.aero.CD0 * (1 + m)), model.atmosphere
+                )
+            self._planner = ParafoilPlanner(
+                model, self._guidance, self._scvx, replan_trust_region=self.settings.replan_trust_region
+            )
             self._planner_key = key
         return self._planner
 
@@ -211,12 +212,21 @@ class SCvxExpert:
         try:
             # a cold plan is tightened as its first re-plan will be (ramp from the re-plan time), so
             # that re-plan starts inside its own brake range; plan-once flights stay untightened
-            plan = planner.plan(x, ep.wind.w, warm=ep.plan if warm else None, elapsed=ep.t - ep.plan_t0,
-                                max_iterations=self.settings.replan_iterations if warm else None,
-                                first_replan=None if warm else self.settings.replan_interval)
+            plan = planner.plan(
+                x,
+                ep.wind.w,
+                warm=ep.plan if warm else None,
+                elapsed=ep.t - ep.plan_t0,
+                max_iterations=self.settings.replan_iterations if warm else None,
+                first_replan=None if warm else self.settings.replan_interval,
+            )
             rec = plan.result.iterations[-1] if plan.result.iterations else None
-            ok = (plan.result.status.value != "failed" and np.all(np.isfinite(plan.U)) and rec is not None
-                  and rec.virtual_control_norm < 1e-6)
+            ok = (
+                plan.result.status.value != "failed"
+                and np.all(np.isfinite(plan.U))
+                and rec is not None
+                and rec.virtual_control_norm < 1e-6
+            )
         except Exception as exc:  # a failed plan must not crash the flight
             logger.warning("SCvx expert: planning at t = %.1f s raised %r; keeping the last plan", ep.t, exc)
             plan, ok = None, False
@@ -228,8 +238,9 @@ class SCvxExpert:
             ep.next_replan = ep.t + self._interval(ep.plan.t_f - (ep.t - ep.plan_t0) if ep.plan else math.inf)
             ep.stats["plan_failures"] += 1
             if plan is not None:
-                logger.warning("SCvx expert: plan at t = %.1f s failed (%s); keeping the last plan",
-                               ep.t, plan.result.message)
+                logger.warning(
+                    "SCvx expert: plan at t = %.1f s failed (%s); keeping the last plan", ep.t, plan.result.message
+                )
             if ep.plan is None:
                 raise RuntimeError(f"SCvx expert: the first plan failed at t = {ep.t:.1f} s")
             return
@@ -246,8 +257,14 @@ class SCvxExpert:
         """Discrete time-varying LQR gains (K-1, 2, 15) on the plan's node-to-node linearisation."""
         pr = self._planner.problem
         # FOH discretization (compiled); with u_k = u_k+1 it is the ZOH model: B = Bm + Bp.
-        d = pr.discretize(plan.X, plan.U, plan.t_f, hold="foh", free_final_time=False,
-                          substeps=self._planner.solver.settings.rk4_substeps)
+        d = pr.discretize(
+            plan.X,
+            plan.U,
+            plan.t_f,
+            hold="foh",
+            free_final_time=False,
+            substeps=self._planner.solver.settings.rk4_substeps,
+        )
         Q = np.diag([1.0 / 25] * 3 + [1.0] * 3 + [0.0] * 4 + [1.0] * 3 + [0.0] * 2)
         R = np.eye(2) * 4.0
         P = Q.copy()
@@ -313,10 +330,12 @@ class TrueWindExpert(SCvxExpert):
 
         base = env.unwrapped if hasattr(env, "unwrapped") else env
         if not isinstance(base, TitanParafoilEnv):
-            raise ValueError(f"TrueWindExpert: env {env!r} has no simulator wind to read; allowed: a "
-                             "TitanParafoil env (or a wrapper of one)")
+            raise ValueError(
+                f"TrueWindExpert: env {env!r} has no simulator wind to read; allowed: a "
+                "TitanParafoil env (or a wrapper of one)"
+            )
         super().__init__(env, *args, **kwargs)
 
     def _estimate_wind(self, ep: _Episode, x: np.ndarray, base, dt: float, nsub: int, first: bool) -> None:
         w = base._cur_wind  # the simulator's wind at the current state, ENU
-        ep.wind.w = np.array([w[1], w[0], -w[2]], dtype=float)  # NED, as the filter's estimate
+        ep.wind.w = enu_to_ned(w)  # NED, as the filter's estimate

@@ -124,13 +124,26 @@ class HomingParams:
 
     def __post_init__(self) -> None:
         ranges = {
-            "glide_ratio_trim": (0.1, 10.0), "glide_ratio_brakes": (0.1, self.glide_ratio_trim),
-            "glide_ratio_turn": (0.1, 10.0), "turn_radius": (1.0, 1e3), "turn_entry_time": (0.0, 100.0),
-            "still_air_final_course": (-2 * math.pi, 2 * math.pi), "wind_min": (1e-3, 10.0),
-            "energy_margin": (-100.0, 100.0), "final_excess_max": (0.0, 1e3), "leg_lookahead": (1.0, 1e3),
-            "offset_gain": (0.0, 100.0), "offset_max": (0.0, math.pi / 2), "final_hold_distance": (0.0, 100.0),
-            "heading_kp": (0.0, 100.0), "heading_kd": (0.0, 100.0), "wind_filter_time": (0.1, 1e3),
-            "wind_gate_accel": (0.0, 100.0), "wind_gate_pitch_rate": (0.0, 100.0), "wind_gate_yaw_rate": (0.0, 100.0), "dt": (1e-4, 10.0),
+            "glide_ratio_trim": (0.1, 10.0),
+            "glide_ratio_brakes": (0.1, self.glide_ratio_trim),
+            "glide_ratio_turn": (0.1, 10.0),
+            "turn_radius": (1.0, 1e3),
+            "turn_entry_time": (0.0, 100.0),
+            "still_air_final_course": (-2 * math.pi, 2 * math.pi),
+            "wind_min": (1e-3, 10.0),
+            "energy_margin": (-100.0, 100.0),
+            "final_excess_max": (0.0, 1e3),
+            "leg_lookahead": (1.0, 1e3),
+            "offset_gain": (0.0, 100.0),
+            "offset_max": (0.0, math.pi / 2),
+            "final_hold_distance": (0.0, 100.0),
+            "heading_kp": (0.0, 100.0),
+            "heading_kd": (0.0, 100.0),
+            "wind_filter_time": (0.1, 1e3),
+            "wind_gate_accel": (0.0, 100.0),
+            "wind_gate_pitch_rate": (0.0, 100.0),
+            "wind_gate_yaw_rate": (0.0, 100.0),
+            "dt": (1e-4, 10.0),
         }
         for f in fields(self):
             lo, hi = ranges[f.name]
@@ -227,15 +240,20 @@ class HomingPolicy:
         turn_loss = (p.glide_ratio_trim - p.glide_ratio_turn) * asym * asym
         return max(straight - turn_loss, 0.1)
 
-    def _update_wind(self, mem: dict, vel: np.ndarray, psi: float, airspeed_h: float, pitch_rate: float,
-                     yaw_rate: float) -> None:
+    def _update_wind(
+        self, mem: dict, vel: np.ndarray, psi: float, airspeed_h: float, pitch_rate: float, yaw_rate: float
+    ) -> None:
         p = self.params
         prev = mem["prev_vz"]
         mem["prev_vz"] = vel[2]
         if prev is None:
             return
         accel = abs(vel[2] - prev) / p.dt
-        if accel > p.wind_gate_accel or abs(pitch_rate) > p.wind_gate_pitch_rate or abs(yaw_rate) > p.wind_gate_yaw_rate:
+        if (
+            accel > p.wind_gate_accel
+            or abs(pitch_rate) > p.wind_gate_pitch_rate
+            or abs(yaw_rate) > p.wind_gate_yaw_rate
+        ):
             return
         sample = vel[0:2] - airspeed_h * _along(psi)
         gain = min(p.dt / p.wind_filter_time, 1.0)
@@ -259,13 +277,17 @@ class HomingPolicy:
             dist = math.hypot(to_target[0], to_target[1])
             if dist <= p.turn_radius:
                 continue
-            tangent = math.sqrt(dist * dist - p.turn_radius ** 2)
+            tangent = math.sqrt(dist * dist - p.turn_radius**2)
             depart = math.atan2(to_target[0], to_target[1]) + side * math.asin(p.turn_radius / dist)
             turn = ((depart - psi) * side) % (2.0 * math.pi)
             arc = p.turn_radius * turn
             w_along = float(w_hat @ _along(depart))
             ground_speed = max(v_air + w_along, 0.3 * v_air)
-            need = entry / p.glide_ratio_trim + arc / p.glide_ratio_turn + tangent * v_air / (ground_speed * p.glide_ratio_trim)
+            need = (
+                entry / p.glide_ratio_trim
+                + arc / p.glide_ratio_turn
+                + tangent * v_air / (ground_speed * p.glide_ratio_trim)
+            )
             if best is None or need < best[0]:
                 best = (need, depart)
         if best is None:  # target inside both turn circles: just above it

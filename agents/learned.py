@@ -59,8 +59,10 @@ def _agent_dir(name: str, path) -> Path:
 
 def _require(p: Path, what: str) -> Path:
     if not p.is_file():
-        raise FileNotFoundError(f"{p} not found; expected {what} (a saved agent directory holds {MODEL_FILE}, "
-                                f"{VECNORM_FILE} and {META_FILE}, as train() writes them)")
+        raise FileNotFoundError(
+            f"{p} not found; expected {what} (a saved agent directory holds {MODEL_FILE}, "
+            f"{VECNORM_FILE} and {META_FILE}, as train() writes them)"
+        )
     return p
 
 
@@ -69,11 +71,13 @@ def _read_meta(d: Path, agent: str) -> dict:
     try:
         meta = json.loads(p.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ValueError(f"{p} is not a valid agent description (JSON object with 'agent', 'obs_dim', "
-                         f"'normalize'): {e}") from e
+        raise ValueError(
+            f"{p} is not a valid agent description (JSON object with 'agent', 'obs_dim', 'normalize'): {e}"
+        ) from e
     if not isinstance(meta, dict) or meta.get("agent") not in AGENTS:
-        raise ValueError(f"{p}: 'agent' = {meta.get('agent') if isinstance(meta, dict) else meta!r}; "
-                         f"allowed: one of {AGENTS}")
+        raise ValueError(
+            f"{p}: 'agent' = {meta.get('agent') if isinstance(meta, dict) else meta!r}; allowed: one of {AGENTS}"
+        )
     if meta["agent"] != agent:
         raise ValueError(f"{p} describes a '{meta['agent']}' agent; expected a '{agent}' agent")
     return meta
@@ -125,8 +129,10 @@ class LearnedPolicy:
         self.meta = dict(meta or {})
         self.obs_dim = int(model.observation_space.shape[0])
         if vec_normalize is not None and np.shape(vec_normalize.obs_rms.mean) != (self.obs_dim,):
-            raise ValueError(f"VecNormalize statistics have shape {np.shape(vec_normalize.obs_rms.mean)}; the model "
-                             f"expects observations of shape ({self.obs_dim},)")
+            raise ValueError(
+                f"VecNormalize statistics have shape {np.shape(vec_normalize.obs_rms.mean)}; the model "
+                f"expects observations of shape ({self.obs_dim},)"
+            )
 
     def reset(self) -> None:
         pass
@@ -182,17 +188,21 @@ class LearnedResidualPolicy(LearnedPolicy):
 def _load(agent: str, env, path, device: str):
     d = _agent_dir(agent, path)
     if not d.is_dir():
-        raise FileNotFoundError(f"{d} not found; expected a saved '{agent}' agent directory with {MODEL_FILE}, "
-                                f"{VECNORM_FILE} and {META_FILE} (train one with train.py and copy its run directory "
-                                f"to models/{agent}/, or pass path=)")
+        raise FileNotFoundError(
+            f"{d} not found; expected a saved '{agent}' agent directory with {MODEL_FILE}, "
+            f"{VECNORM_FILE} and {META_FILE} (train one with train.py and copy its run directory "
+            f"to models/{agent}/, or pass path=)"
+        )
     meta = _read_meta(d, agent)
     vn = load_vec_normalize(d / VECNORM_FILE) if meta.get("normalize", True) else None
     model = _load_model(d / MODEL_FILE, device)
     n_env = _obs_dim(env) if env is not None else None
     n_model = int(model.observation_space.shape[0]) - (ACTION_DIM if agent == "residual" else 0)
     if n_env is not None and n_env != n_model:
-        raise ValueError(f"{d / MODEL_FILE} expects env observations of size {n_model}; the env gives {n_env} "
-                         "(was it trained with another wind_estimate_noise setting?)")
+        raise ValueError(
+            f"{d / MODEL_FILE} expects env observations of size {n_model}; the env gives {n_env} "
+            "(was it trained with another wind_estimate_noise setting?)"
+        )
     logger.info("loaded %s agent from %s", agent, d)
     return d, meta, model, vn
 

@@ -8,14 +8,16 @@ deterministic=True) -> (action, state)``, on a single observation (shape (n,)) o
 
 from __future__ import annotations
 
-from typing import Callable, Protocol
+from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 
 
 class Policy(Protocol):
-    def predict(self, observation: np.ndarray, state=None, episode_start=None,
-                deterministic: bool = True) -> tuple[np.ndarray, object]: ...
+    def predict(
+        self, observation: np.ndarray, state=None, episode_start=None, deterministic: bool = True
+    ) -> tuple[np.ndarray, object]: ...
 
 
 _FACTORIES: dict[str, Callable[..., Policy]] = {}

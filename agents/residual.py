@@ -70,12 +70,15 @@ def query_prior(prior, obs: np.ndarray, episode_start) -> np.ndarray:
     a = np.asarray(action, dtype=np.float32)
     want = (ACTION_DIM,) if k is None else (k, ACTION_DIM)
     if a.size != int(np.prod(want)):
-        raise ValueError(f"prior {type(prior).__name__} returned an action of shape {a.shape} for an observation "
-                         f"of shape {obs.shape}; allowed: {want}")
+        raise ValueError(
+            f"prior {type(prior).__name__} returned an action of shape {a.shape} for an observation "
+            f"of shape {obs.shape}; allowed: {want}"
+        )
     a = a.reshape(want)
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"prior {type(prior).__name__} returned a non-finite action {a.tolist()} for observation "
-                         f"{obs.tolist()}")
+        raise ValueError(
+            f"prior {type(prior).__name__} returned a non-finite action {a.tolist()} for observation {obs.tolist()}"
+        )
     return np.clip(a, -1.0, 1.0)
 
 
@@ -117,8 +120,9 @@ class ResidualWrapper(gym.Wrapper):
     def __init__(self, env: gym.Env, prior, residual_scale: float = DEFAULT_RESIDUAL_SCALE) -> None:
         super().__init__(env)
         if not callable(getattr(prior, "predict", None)):
-            raise ValueError(f"prior = {prior!r}; allowed: an object with SB3's predict(obs, state, episode_start, "
-                             "deterministic)")
+            raise ValueError(
+                f"prior = {prior!r}; allowed: an object with SB3's predict(obs, state, episode_start, deterministic)"
+            )
         self.prior = prior
         self.residual_scale = check_residual_scale(residual_scale)
         self.observation_space = augmented_space(env.observation_space)
@@ -157,15 +161,16 @@ class ResidualWrapper(gym.Wrapper):
         return self._augment(obs), reward, terminated, truncated, info
 
 
-def make_residual_env(prior="expert", prior_kwargs: dict | None = None,
-                      residual_scale: float = DEFAULT_RESIDUAL_SCALE, **env_kwargs) -> ResidualWrapper:
+def make_residual_env(
+    prior="expert", prior_kwargs: dict | None = None, residual_scale: float = DEFAULT_RESIDUAL_SCALE, **env_kwargs
+) -> ResidualWrapper:
     """``TitanParafoil-v0`` built with ``env_kwargs`` and wrapped in :class:`ResidualWrapper`.
 
     ``prior``: a registered policy name (``load_policy(prior, env, **prior_kwargs)``; e.g. the
     expert with a cheaper planning option for training) or a policy object (then ``prior_kwargs``
     must be empty). Entry point of ``TitanParafoilResidual-v0``.
     """
-    import titan_env  # noqa: F401  (registers TitanParafoil-v0)
+    import titan_env
 
     env = gym.make(titan_env.ENV_ID, **env_kwargs)
     if isinstance(prior, str):
@@ -185,8 +190,9 @@ def zero_action_head(model) -> None:
 
     head = getattr(model.policy, "action_net", None)
     if not isinstance(head, torch.nn.Linear):
-        raise ValueError(f"policy.action_net = {head!r}; allowed: a torch.nn.Linear (SB3 Gaussian policy, no gSDE "
-                         "squashing)")
+        raise ValueError(
+            f"policy.action_net = {head!r}; allowed: a torch.nn.Linear (SB3 Gaussian policy, no gSDE squashing)"
+        )
     with torch.no_grad():
         head.weight.zero_()
         head.bias.zero_()
@@ -203,8 +209,9 @@ def make_residual_ppo(env, policy="MlpPolicy", policy_kwargs: dict | None = None
     pk = dict(policy_kwargs or {})
     pk.setdefault("log_std_init", DEFAULT_LOG_STD_INIT)
     if pk.get("squash_output") or hparams.get("use_sde"):
-        raise ValueError("use_sde / squash_output are not supported for the residual: a zero mean must map to a zero "
-                         "residual")
+        raise ValueError(
+            "use_sde / squash_output are not supported for the residual: a zero mean must map to a zero residual"
+        )
     model = PPO(policy, env, policy_kwargs=pk, **hparams)
     zero_action_head(model)
     return model
@@ -235,8 +242,14 @@ def _returns(rewards, starts, values, last_values, last_dones, gamma, lam):
     return adv + values
 
 
-def warm_up_critic(model, n_steps: int, epochs: int = 10, gae_lambda: float | None = None,
-                   batch_size: int | None = None, learning_rate: float | None = None) -> list[float]:
+def warm_up_critic(
+    model,
+    n_steps: int,
+    epochs: int = 10,
+    gae_lambda: float | None = None,
+    batch_size: int | None = None,
+    learning_rate: float | None = None,
+) -> list[float]:
     """Fit the value function to the prior's behaviour before the policy moves.
 
     Collects ``n_steps`` steps per env on ``model.get_env()`` with the residual held at exactly zero
@@ -307,7 +320,7 @@ def warm_up_critic(model, n_steps: int, epochs: int = 10, gae_lambda: float | No
         idx = rng.permutation(targets.size)
         epoch_losses = []
         for b in range(0, idx.size, batch_size):
-            j = idx[b:b + batch_size]
+            j = idx[b : b + batch_size]
             o, _ = policy.obs_to_tensor(flat_obs[j])
             v = policy.predict_values(o).flatten()
             loss = F.mse_loss(v, torch.as_tensor(targets[j], device=v.device))

@@ -44,8 +44,14 @@ import yaml
 
 from .learned import META_FILE, VECNORM_FILE, save_agent
 from .registry import available_policies, load_policy
-from .residual import (DEFAULT_RESIDUAL_SCALE, RESIDUAL_ENV_ID, ResidualWrapper, check_residual_scale,
-                       make_residual_ppo, warm_up_critic)
+from .residual import (
+    DEFAULT_RESIDUAL_SCALE,
+    RESIDUAL_ENV_ID,
+    ResidualWrapper,
+    check_residual_scale,
+    make_residual_ppo,
+    warm_up_critic,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -78,7 +84,7 @@ class TrainConfig:
     wind, start: env options of the training envs (evaluation always uses start="nominal").
     out: parent directory of the run directory.
     prior, prior_kwargs: the residual's prior, ``load_policy(prior, env, **prior_kwargs)``
-        (e.g. the expert with a cheaper planning setting; "unguided" until the expert exists).
+        (e.g. the expert with a cheaper planning setting).
     residual_scale: in (0, 2]; None: the YAML's ``env_kwargs.residual_scale``, else 0.5.
     hyperparams_file: rl-zoo3-format YAML; hyperparams: overrides of its entry (key -> value).
     env_kwargs: extra TitanParafoil-v0 options, over the YAML's ``env_kwargs``.
@@ -146,8 +152,10 @@ class TrainConfig:
             if not _is_int(v) or v < 0:
                 raise ValueError(f"{name} = {v!r}; allowed: an integer >= 0 (0: off)")
         if self.critic_warmup_steps and self.agent != "residual":
-            raise ValueError(f"critic_warmup_steps = {self.critic_warmup_steps} with agent = {self.agent!r}; "
-                             "allowed: only for agent 'residual' (0 otherwise)")
+            raise ValueError(
+                f"critic_warmup_steps = {self.critic_warmup_steps} with agent = {self.agent!r}; "
+                "allowed: only for agent 'residual' (0 otherwise)"
+            )
         for name in ("critic_warmup_epochs", "eval_episodes"):
             v = getattr(self, name)
             if not _is_int(v) or v < 1:
@@ -195,13 +203,15 @@ def _parse_policy_kwargs(value, where: str) -> dict:
     if isinstance(value, dict):
         return dict(value)
     if not isinstance(value, str):
-        raise ValueError(f"{where}: policy_kwargs = {value!r}; allowed: a dict or a string like \"dict(net_arch=...)\"")
+        raise ValueError(f'{where}: policy_kwargs = {value!r}; allowed: a dict or a string like "dict(net_arch=...)"')
     import torch.nn as nn
 
     try:
         # rl-zoo3 evaluates this string; only dict() and torch.nn are in scope here
-        parsed = eval(compile(ast.parse(value, mode="eval"), where, "eval"),  # noqa: S307
-                      {"__builtins__": {}, "dict": dict, "nn": nn, "list": list})
+        parsed = eval(
+            compile(ast.parse(value, mode="eval"), where, "eval"),
+            {"__builtins__": {}, "dict": dict, "nn": nn, "list": list},
+        )
     except Exception as e:
         raise ValueError(f"{where}: policy_kwargs = {value!r} could not be read: {e}") from e
     if not isinstance(parsed, dict):
@@ -212,6 +222,7 @@ def _parse_policy_kwargs(value, where: str) -> dict:
 def _linear_schedule(initial: float):
     def schedule(progress_remaining: float) -> float:
         return progress_remaining * initial
+
     return schedule
 
 
@@ -306,8 +317,16 @@ def resolve_hyperparams(config: TrainConfig) -> Hyperparams:
     import titan_env
 
     titan_env.EnvConfig.from_kwargs(None, **env_kwargs)  # validates names and values now, not in a worker
-    return Hyperparams(entry=entry, n_envs=int(n_envs), n_timesteps=int(n_timesteps), policy=policy,
-                       normalize=normalize, env_kwargs=env_kwargs, residual_scale=scale, ppo_kwargs=ppo)
+    return Hyperparams(
+        entry=entry,
+        n_envs=int(n_envs),
+        n_timesteps=int(n_timesteps),
+        policy=policy,
+        normalize=normalize,
+        env_kwargs=env_kwargs,
+        residual_scale=scale,
+        ppo_kwargs=ppo,
+    )
 
 
 # -- environments ----------------------------------------------------------------------------------
@@ -342,8 +361,15 @@ class EnvFactory:
     optionally cycling through evaluation ``cells``, and for the residual wrapped with a fresh
     prior ``load_policy(prior, env, **prior_kwargs)``."""
 
-    def __init__(self, agent: str, env_kwargs: dict, prior: str = "expert", prior_kwargs: dict | None = None,
-                 residual_scale: float | None = None, cells=None) -> None:
+    def __init__(
+        self,
+        agent: str,
+        env_kwargs: dict,
+        prior: str = "expert",
+        prior_kwargs: dict | None = None,
+        residual_scale: float | None = None,
+        cells=None,
+    ) -> None:
         self.agent, self.env_kwargs, self.prior = agent, dict(env_kwargs), prior
         self.prior_kwargs, self.residual_scale, self.cells = dict(prior_kwargs or {}), residual_scale, cells
 
@@ -369,8 +395,12 @@ def make_train_env(config: TrainConfig, hp: Hyperparams):
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
     kind = config.vec_env if config.vec_env != "auto" else ("subproc" if hp.n_envs > 1 else "dummy")
-    venv = make_vec_env(_factory(config, hp), n_envs=hp.n_envs, seed=config.seed,
-                        vec_env_cls=SubprocVecEnv if kind == "subproc" else DummyVecEnv)
+    venv = make_vec_env(
+        _factory(config, hp),
+        n_envs=hp.n_envs,
+        seed=config.seed,
+        vec_env_cls=SubprocVecEnv if kind == "subproc" else DummyVecEnv,
+    )
     return VecNormalize(venv, **hp.normalize) if hp.normalize is not None else venv
 
 
@@ -378,6 +408,7 @@ def make_eval_env(config: TrainConfig, hp: Hyperparams, cells=None):
     """One env cycling through ``cells`` (default the paper's 13), rewards unnormalised."""
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
     from titan_env import scenarios
 
     factory = _factory(config, hp, cells if cells is not None else scenarios.paper_cells())
@@ -391,7 +422,6 @@ def make_eval_env(config: TrainConfig, hp: Hyperparams, cells=None):
 def build_model(config: TrainConfig, hp: Hyperparams, env):
     """A fresh PPO for ``config.agent`` on ``env`` (the residual through make_residual_ppo)."""
     from stable_baselines3 import PPO
-
     from stable_baselines3.common.logger import Logger
 
     kw = dict(hp.ppo_kwargs, seed=config.seed, device=config.device, verbose=config.verbose)
@@ -411,9 +441,14 @@ def run_logger(directory: Path, tensorboard: bool, verbose: int):
 
 
 def agent_meta(config: TrainConfig, hp: Hyperparams, model) -> dict:
-    meta = {"agent": config.agent, "env_id": config.env_id, "obs_dim": int(model.observation_space.shape[0]),
-            "normalize": hp.normalize is not None, "num_timesteps": int(model.num_timesteps),
-            "env_kwargs": _plain(hp.env_kwargs)}
+    meta = {
+        "agent": config.agent,
+        "env_id": config.env_id,
+        "obs_dim": int(model.observation_space.shape[0]),
+        "normalize": hp.normalize is not None,
+        "num_timesteps": int(model.num_timesteps),
+        "env_kwargs": _plain(hp.env_kwargs),
+    }
     if config.agent == "residual":
         meta.update(residual_scale=hp.residual_scale, prior=config.prior, prior_kwargs=_plain(config.prior_kwargs))
     return meta
@@ -499,8 +534,10 @@ def resume_files(path) -> tuple[Path, Path]:
         else:
             p = p / "model.zip"
     if not p.is_file():
-        raise FileNotFoundError(f"{p} not found; expected a checkpoint rl_model_<N>_steps.zip, a model.zip, or a run "
-                                "directory holding them (resume)")
+        raise FileNotFoundError(
+            f"{p} not found; expected a checkpoint rl_model_<N>_steps.zip, a model.zip, or a run "
+            "directory holding them (resume)"
+        )
     m = _CKPT.match(p.name)
     vn = p.with_name(f"rl_model_vecnormalize_{m.group(1)}_steps.pkl") if m else p.with_name(VECNORM_FILE)
     return p, vn
@@ -539,8 +576,12 @@ def _versions() -> dict:
     import stable_baselines3
     import torch
 
-    return {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__,
-            "gymnasium": gym.__version__, "numpy": np.__version__}
+    return {
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+        "gymnasium": gym.__version__,
+        "numpy": np.__version__,
+    }
 
 
 def set_torch_threads(n: int | None) -> None:
@@ -564,15 +605,18 @@ def train(config: TrainConfig) -> Path:
         raise ValueError(f"config = {config!r}; allowed: a TrainConfig")
     hp = resolve_hyperparams(config)
     if config.agent == "residual" and config.prior not in available_policies():
-        raise ValueError(f"prior = {config.prior!r} is not a registered policy; allowed: {available_policies()} "
-                         "(the SCvx expert registers 'expert' once it exists; until then use prior='unguided', "
-                         "train.py --prior unguided)")
+        raise ValueError(
+            f"prior = {config.prior!r} is not a registered policy; allowed: {available_policies()} "
+            "(the SCvx expert registers 'expert' once it exists; until then use prior='unguided', "
+            "train.py --prior unguided)"
+        )
     resume = resume_files(config.resume) if config.resume is not None else None
     if resume is not None:
         _check_resume_agent(resume[0], config.agent)
         if hp.normalize is not None and not resume[1].is_file():
-            raise FileNotFoundError(f"{resume[1]} not found; expected the VecNormalize statistics saved with "
-                                    f"{resume[0]}")
+            raise FileNotFoundError(
+                f"{resume[1]} not found; expected the VecNormalize statistics saved with {resume[0]}"
+            )
 
     set_torch_threads(config.torch_threads)
     run_dir = _run_dir(config.out, config.agent, config.seed)
@@ -580,12 +624,18 @@ def train(config: TrainConfig) -> Path:
     record = {
         "train_config": _plain(dataclasses.asdict(config)),
         "hyperparams": _plain(hp.entry),
-        "resolved": {"env_id": config.env_id, "n_envs": hp.n_envs, "n_timesteps": hp.n_timesteps,
-                     "policy": hp.policy, "normalize": _plain(hp.normalize), "env_kwargs": _plain(hp.env_kwargs),
-                     "residual_scale": hp.residual_scale,
-                     "train_seeds": [config.seed + i for i in range(hp.n_envs)],
-                     "eval_seeds": [EVAL_SEED + j for j in range(min(config.eval_episodes, n_cells))],
-                     "eval_cells": [list(c) for c in scenarios.paper_cells()]},
+        "resolved": {
+            "env_id": config.env_id,
+            "n_envs": hp.n_envs,
+            "n_timesteps": hp.n_timesteps,
+            "policy": hp.policy,
+            "normalize": _plain(hp.normalize),
+            "env_kwargs": _plain(hp.env_kwargs),
+            "residual_scale": hp.residual_scale,
+            "train_seeds": [config.seed + i for i in range(hp.n_envs)],
+            "eval_seeds": [EVAL_SEED + j for j in range(min(config.eval_episodes, n_cells))],
+            "eval_cells": [list(c) for c in scenarios.paper_cells()],
+        },
         "resumed_from": str(resume[0]) if resume else None,
         "versions": _versions(),
     }
@@ -606,8 +656,7 @@ def train(config: TrainConfig) -> Path:
             if config.critic_warmup_steps:
                 n = math.ceil(config.critic_warmup_steps / hp.n_envs)
                 losses = warm_up_critic(model, n, epochs=config.critic_warmup_epochs)
-                logger.info("critic warm-up on %d steps: value loss %.4g -> %.4g", n * hp.n_envs, losses[0],
-                            losses[-1])
+                logger.info("critic warm-up on %d steps: value loss %.4g -> %.4g", n * hp.n_envs, losses[0], losses[-1])
 
         run_log = run_logger(run_dir / "logs", config.tensorboard, config.verbose)
         model.set_logger(run_log)
@@ -615,22 +664,40 @@ def train(config: TrainConfig) -> Path:
         ScenarioEvalCallback, SaveAgentCallback, TouchdownStatsCallback = _callbacks()
         callbacks = [TouchdownStatsCallback()]
         if config.checkpoint_freq:
-            callbacks.append(CheckpointCallback(max(config.checkpoint_freq // hp.n_envs, 1),
-                                                str(run_dir / "checkpoints"), name_prefix="rl_model",
-                                                save_vecnormalize=hp.normalize is not None))
+            callbacks.append(
+                CheckpointCallback(
+                    max(config.checkpoint_freq // hp.n_envs, 1),
+                    str(run_dir / "checkpoints"),
+                    name_prefix="rl_model",
+                    save_vecnormalize=hp.normalize is not None,
+                )
+            )
         if config.eval_freq:
             eval_env = make_eval_env(config, hp)
-            callbacks.append(ScenarioEvalCallback(
-                eval_env, n_eval_episodes=config.eval_episodes, eval_freq=max(config.eval_freq // hp.n_envs, 1),
-                log_path=str(run_dir / "eval"), best_model_save_path=None, deterministic=True,
-                callback_on_new_best=SaveAgentCallback(run_dir / "best", meta), verbose=config.verbose))
+            callbacks.append(
+                ScenarioEvalCallback(
+                    eval_env,
+                    n_eval_episodes=config.eval_episodes,
+                    eval_freq=max(config.eval_freq // hp.n_envs, 1),
+                    log_path=str(run_dir / "eval"),
+                    best_model_save_path=None,
+                    deterministic=True,
+                    callback_on_new_best=SaveAgentCallback(run_dir / "best", meta),
+                    verbose=config.verbose,
+                )
+            )
         remaining = hp.n_timesteps - int(model.num_timesteps)
         if remaining > 0:
-            model.learn(remaining, callback=CallbackList(callbacks), progress_bar=config.progress_bar,
-                        reset_num_timesteps=resume is None)
+            model.learn(
+                remaining,
+                callback=CallbackList(callbacks),
+                progress_bar=config.progress_bar,
+                reset_num_timesteps=resume is None,
+            )
         else:
-            logger.warning("model already has %d >= %d timesteps; nothing to train", model.num_timesteps,
-                           hp.n_timesteps)
+            logger.warning(
+                "model already has %d >= %d timesteps; nothing to train", model.num_timesteps, hp.n_timesteps
+            )
         save_agent(run_dir, model, model.get_vec_normalize_env(), dict(meta, num_timesteps=int(model.num_timesteps)))
         logger.info("trained %s to %d timesteps; saved in %s", config.agent, model.num_timesteps, run_dir)
     finally:

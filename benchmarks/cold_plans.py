@@ -34,14 +34,20 @@ def run(first_replan: float | None) -> str:
         plan = planner.plan(obs_to_state(obs), np.zeros(3), first_replan=first_replan)
         rows.append((plan.result.converged, len(plan.result.iterations), time.perf_counter() - t0))
     conv, its, walls = zip(*rows)
-    return (f"first_replan={first_replan}: {sum(conv)}/{len(rows)} converged, iterations median "
-            f"{statistics.median(its):.0f} max {max(its)}, wall median {statistics.median(walls[1:]):.3f} s")
+    return (
+        f"first_replan={first_replan}: {sum(conv)}/{len(rows)} converged, iterations median "
+        f"{statistics.median(its):.0f} max {max(its)}, wall median {statistics.median(walls[1:]):.3f} s"
+    )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--first-replan", type=float, default=ExpertSettings().replan_interval,
-                    help="time of the first re-plan [s] for the tightened variant (default: the expert's)")
+    ap.add_argument(
+        "--first-replan",
+        type=float,
+        default=ExpertSettings().replan_interval,
+        help="time of the first re-plan [s] for the tightened variant (default: the expert's)",
+    )
     a = ap.parse_args()
     print(f"machine: {platform.platform()} | {platform.processor() or platform.machine()}")
     for fr in (None, a.first_replan):

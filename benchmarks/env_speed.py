@@ -48,13 +48,19 @@ def main() -> None:
         titan.append(t)
         pend.append(p)
         ratio.append(t / p)
-    print(f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} cores, python {platform.python_version()}, numpy {np.__version__}")
-    print(f"TitanParafoil-v0 (wind='titan', 6DoF RK4, dt 0.1 s x 4 substeps): "
-          f"median {statistics.median(titan):,.0f} steps/s")
+    print(
+        f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} cores, python {platform.python_version()}, numpy {np.__version__}"
+    )
+    print(
+        f"TitanParafoil-v0 (wind='titan', 6DoF RK4, dt 0.1 s x 4 substeps): "
+        f"median {statistics.median(titan):,.0f} steps/s"
+    )
     print(f"Pendulum-v1:                                   median {statistics.median(pend):,.0f} steps/s")
-    print(f"ratio titan/pendulum: median {statistics.median(ratio):.2f} "
-          f"(min {min(ratio):.2f}, max {max(ratio):.2f}) over {args.repeats} repeats of {args.steps} steps")
+    print(
+        f"ratio titan/pendulum: median {statistics.median(ratio):.2f} "
+        f"(min {min(ratio):.2f}, max {max(ratio):.2f}) over {args.repeats} repeats of {args.steps} steps"
+    )
 
 
 if __name__ == "__main__":

@@ -30,8 +30,9 @@ def fly(variant: str, cells, seeds: int) -> tuple[list[float], list[float]]:
     gaps, misses = [], []
     for r0, v0 in cells:
         for s in range(seeds):
-            obs, info = env.reset(seed=episode_seed(0, r0, v0, s),
-                                  options={"r0_scale": r0, "v0_scale": v0, "wind": "titan"})
+            obs, info = env.reset(
+                seed=episode_seed(0, r0, v0, s), options={"r0_scale": r0, "v0_scale": v0, "wind": "titan"}
+            )
             expert.reset()
             plans, done = 0, False
             while not done:
@@ -50,8 +51,12 @@ def fly(variant: str, cells, seeds: int) -> tuple[list[float], list[float]]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=3)
-    ap.add_argument("--cells", nargs="+", default=["0.8,1.0", "1.0,1.0", "1.0,0.8"],
-                    help="r0_scale,v0_scale pairs (default: 0.8,1.0 1.0,1.0 1.0,0.8)")
+    ap.add_argument(
+        "--cells",
+        nargs="+",
+        default=["0.8,1.0", "1.0,1.0", "1.0,0.8"],
+        help="r0_scale,v0_scale pairs (default: 0.8,1.0 1.0,1.0 1.0,0.8)",
+    )
     args = ap.parse_args()
     cells = [tuple(float(x) for x in c.split(",")) for c in args.cells]
     print(f"machine: {platform.platform()} | {platform.machine()} | cells {cells} x {args.seeds} seeds, titan wind")
@@ -59,10 +64,12 @@ def main() -> None:
         t0 = time.perf_counter()
         gaps, misses = fly(variant, cells, args.seeds)
         g, m = np.array(gaps), np.array(misses)
-        print(f"re-plan trust region {variant:9s}: {len(g)} plans, planned-vs-open-loop touchdown gap "
-              f"median {np.median(g):.2f} m, p90 {np.percentile(g, 90):.2f} m, max {g.max():.2f} m | "
-              f"miss median {np.median(m):.2f} m, max {m.max():.2f} m | {time.perf_counter() - t0:.0f} s",
-              flush=True)
+        print(
+            f"re-plan trust region {variant:9s}: {len(g)} plans, planned-vs-open-loop touchdown gap "
+            f"median {np.median(g):.2f} m, p90 {np.percentile(g, 90):.2f} m, max {g.max():.2f} m | "
+            f"miss median {np.median(m):.2f} m, max {m.max():.2f} m | {time.perf_counter() - t0:.0f} s",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

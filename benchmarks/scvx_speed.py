@@ -31,19 +31,25 @@ def _measure(make_solver, repeats: int) -> dict:
         walls.append(res.wall_time_s)
         ratios.append(res.wall_time_s / max(res.solver_time_s, 1e-12))
         iters.append(len(res.iterations))
-    return {"first_wall_s": first_wall, "first_ratio": first.wall_time_s / first.solver_time_s,
-            "median_wall_s": statistics.median(walls), "median_ratio": statistics.median(ratios),
-            "iterations": statistics.median(iters), "status": first.status.value}
+    return {
+        "first_wall_s": first_wall,
+        "first_ratio": first.wall_time_s / first.solver_time_s,
+        "median_wall_s": statistics.median(walls),
+        "median_ratio": statistics.median(ratios),
+        "iterations": statistics.median(iters),
+        "status": first.status.value,
+    }
 
 
 def bench_paper(K: int, repeats: int) -> None:
     for build in ("rebuild", "parametric"):
-        r = _measure(lambda: SCvxSolver(PaperProblem(PaperParams()),
-                                        SCvxSettings(K=K, build=build)), repeats)
-        print(f"paper K={K} build={build:<10} status={r['status']:<14} it={r['iterations']:.0f} "
-              f"first plan {r['first_wall_s']:.2f} s (wall/solver {r['first_ratio']:.2f}); "
-              f"warm median {r['median_wall_s']:.2f} s, wall/solver {r['median_ratio']:.2f}",
-              flush=True)
+        r = _measure(lambda b=build: SCvxSolver(PaperProblem(PaperParams()), SCvxSettings(K=K, build=b)), repeats)
+        print(
+            f"paper K={K} build={build:<10} status={r['status']:<14} it={r['iterations']:.0f} "
+            f"first plan {r['first_wall_s']:.2f} s (wall/solver {r['first_ratio']:.2f}); "
+            f"warm median {r['median_wall_s']:.2f} s, wall/solver {r['median_ratio']:.2f}",
+            flush=True,
+        )
 
 
 def bench_parafoil(K: int, repeats: int) -> None:
@@ -82,20 +88,28 @@ def bench_parafoil(K: int, repeats: int) -> None:
     x2, e2 = X1[n_every], float(T1[n_every])
     rows = {"full plan": [], "first re-plan": [], "later re-plan": []}
     for _ in range(repeats):
-        for name, args, kw in (("full plan", (x0, wind), dict(first_replan=every)),
-                               ("first re-plan", (x1, wind), dict(warm=plan, elapsed=e1, max_iterations=cap)),
-                               ("later re-plan", (x2, wind), dict(warm=plan1, elapsed=e2, max_iterations=cap))):
+        for name, args, kw in (
+            ("full plan", (x0, wind), dict(first_replan=every)),
+            ("first re-plan", (x1, wind), dict(warm=plan, elapsed=e1, max_iterations=cap)),
+            ("later re-plan", (x2, wind), dict(warm=plan1, elapsed=e2, max_iterations=cap)),
+        ):
             t0 = time.perf_counter()
             p = planner.plan(*args, **kw)
             wall = time.perf_counter() - t0
             rows[name].append((wall, wall / p.result.solver_time_s, len(p.result.iterations)))
     K = planner.scvx.K
-    print(f"parafoil K={K} first plan and first re-plan of the process (incl. cvxpy compile) "
-          f"{first:.2f} s, {first_replan:.2f} s", flush=True)
+    print(
+        f"parafoil K={K} first plan and first re-plan of the process (incl. cvxpy compile) "
+        f"{first:.2f} s, {first_replan:.2f} s",
+        flush=True,
+    )
     for name, r in rows.items():
         walls, ratios, its = zip(*r)
-        print(f"parafoil K={K} {name:14s} median {statistics.median(walls):.3f} s "
-              f"({statistics.median(its):.0f} it, wall/solver {statistics.median(ratios):.2f})", flush=True)
+        print(
+            f"parafoil K={K} {name:14s} median {statistics.median(walls):.3f} s "
+            f"({statistics.median(its):.0f} it, wall/solver {statistics.median(ratios):.2f})",
+            flush=True,
+        )
 
 
 #: Benchmark sections, run in this order; each takes (K, repeats) and prints its own lines.
@@ -108,8 +122,10 @@ def main() -> None:
     ap.add_argument("--K", type=int, default=70, help="nodes for the paper problem")
     ap.add_argument("--sections", nargs="+", choices=sorted(SECTIONS), default=list(SECTIONS))
     a = ap.parse_args()
-    print(f"machine: {platform.platform()} | {platform.processor() or platform.machine()} | "
-          f"{os.cpu_count()} cores | python {platform.python_version()}")
+    print(
+        f"machine: {platform.platform()} | {platform.processor() or platform.machine()} | "
+        f"{os.cpu_count()} cores | python {platform.python_version()}"
+    )
     for name in a.sections:
         SECTIONS[name](a.K, a.repeats)
 

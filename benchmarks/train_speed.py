@@ -22,16 +22,27 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from agents import available_policies  # noqa: E402
-from agents.training import (TrainConfig, build_model, make_train_env, parse_assignments,  # noqa: E402
-                             resolve_hyperparams, set_torch_threads)
+from agents import available_policies
+from agents.training import (
+    TrainConfig,
+    build_model,
+    make_train_env,
+    parse_assignments,
+    resolve_hyperparams,
+    set_torch_threads,
+)
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--prior", default=None, help="residual's prior (default: 'expert' if registered, else 'unguided')")
-    p.add_argument("--prior-kwarg", action="append", default=[], metavar="KEY=VALUE",
-                   help="keyword for the prior's factory, e.g. replan_interval=null (repeatable)")
+    p.add_argument(
+        "--prior-kwarg",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="keyword for the prior's factory, e.g. replan_interval=null (repeatable)",
+    )
     p.add_argument("--n-envs", type=int, default=2)
     p.add_argument("--n-steps", type=int, default=512, help="rollout steps per env")
     p.add_argument("--batch-size", type=int, default=256)
@@ -48,10 +59,20 @@ def main(argv=None) -> int:
     hp_over = {"n_steps": a.n_steps, "batch_size": a.batch_size}
     runs = {}
     for agent in ("ppo", "residual"):
-        cfg = TrainConfig(agent=agent, n_envs=a.n_envs, timesteps=a.timesteps, wind=a.wind, prior=prior,
-                          prior_kwargs=parse_assignments(a.prior_kwarg, "--prior-kwarg") if agent == "residual" else {},
-                          hyperparams=hp_over, eval_freq=0, checkpoint_freq=0, progress_bar=False,
-                          tensorboard=False, torch_threads=a.torch_threads or None)
+        cfg = TrainConfig(
+            agent=agent,
+            n_envs=a.n_envs,
+            timesteps=a.timesteps,
+            wind=a.wind,
+            prior=prior,
+            prior_kwargs=parse_assignments(a.prior_kwarg, "--prior-kwarg") if agent == "residual" else {},
+            hyperparams=hp_over,
+            eval_freq=0,
+            checkpoint_freq=0,
+            progress_bar=False,
+            tensorboard=False,
+            torch_threads=a.torch_threads or None,
+        )
         hp = resolve_hyperparams(cfg)
         set_torch_threads(cfg.torch_threads)
         env = make_train_env(cfg, hp)
@@ -60,7 +81,7 @@ def main(argv=None) -> int:
         runs[agent] = (model, env, [])
     try:
         for _ in range(a.repeats):
-            for agent, (model, _, rates) in runs.items():
+            for model, _, rates in runs.values():
                 t0 = time.perf_counter()
                 model.learn(a.timesteps, reset_num_timesteps=False)
                 rates.append(a.timesteps / (time.perf_counter() - t0))
@@ -68,8 +89,10 @@ def main(argv=None) -> int:
         for _, env, _ in runs.values():
             env.close()
     med = {agent: statistics.median(r[2]) for agent, r in runs.items()}
-    print(f"prior={prior} prior_kwargs={a.prior_kwarg} n_envs={a.n_envs} n_steps={a.n_steps} batch_size={a.batch_size} "
-          f"timesteps={a.timesteps} repeats={a.repeats} torch_threads={a.torch_threads or 'default'}")
+    print(
+        f"prior={prior} prior_kwargs={a.prior_kwarg} n_envs={a.n_envs} n_steps={a.n_steps} batch_size={a.batch_size} "
+        f"timesteps={a.timesteps} repeats={a.repeats} torch_threads={a.torch_threads or 'default'}"
+    )
     for agent, (_, _, rates) in runs.items():
         print(f"{agent:9s} median {med[agent]:8.1f} env-steps/s   (runs: {', '.join(f'{r:.1f}' for r in rates)})")
     ratio = med["residual"] / med["ppo"]

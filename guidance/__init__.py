@@ -15,7 +15,18 @@ from guidance.scvx import (
 )
 
 __all__ = [
-    "Discretization", "control_at", "discretize", "propagate", "IterationRecord", "JacobianCheck",
-    "Scaling", "SCvxError", "SCvxProblem", "SCvxResult", "SCvxSettings", "SCvxSolver",
-    "SolveStatus", "check_jacobians",
+    "Discretization",
+    "control_at",
+    "discretize",
+    "propagate",
+    "IterationRecord",
+    "JacobianCheck",
+    "Scaling",
+    "SCvxError",
+    "SCvxProblem",
+    "SCvxResult",
+    "SCvxSettings",
+    "SCvxSolver",
+    "SolveStatus",
+    "check_jacobians",
 ]

@@ -26,8 +26,8 @@ problem's dynamics and Jacobians on a (K-1, ...) batch.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -66,9 +66,17 @@ def control_at(U: np.ndarray, tau: np.ndarray, hold: str = "foh") -> np.ndarray:
     return (1.0 - lam) * U[k] + lam * U[k + 1]
 
 
-def discretize(dynamics: DynamicsFn, jacobians: JacobiansFn, X: np.ndarray, U: np.ndarray,
-               sigma: float, *, hold: str = "foh", free_final_time: bool = False,
-               substeps: int = 8) -> Discretization:
+def discretize(
+    dynamics: DynamicsFn,
+    jacobians: JacobiansFn,
+    X: np.ndarray,
+    U: np.ndarray,
+    sigma: float,
+    *,
+    hold: str = "foh",
+    free_final_time: bool = False,
+    substeps: int = 8,
+) -> Discretization:
     """Discretize dx/dtau = sigma f(x, u) about (X (K, n), U (K, m), sigma) on K uniform nodes.
 
     ``dynamics(X, U) -> (N, n)`` and ``jacobians(X, U) -> (A (N, n, n), B (N, n, m))`` are
@@ -116,20 +124,27 @@ def discretize(dynamics: DynamicsFn, jacobians: JacobiansFn, X: np.ndarray, U: n
         k2 = rhs(lp + 0.5 / substeps, *(y + 0.5 * h * d for y, d in zip(state, k1)))
         k3 = rhs(lp + 0.5 / substeps, *(y + 0.5 * h * d for y, d in zip(state, k2)))
         k4 = rhs(lp + 1.0 / substeps, *(y + h * d for y, d in zip(state, k3)))
-        state = tuple(y + (h / 6.0) * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
-                      for y, d1, d2, d3, d4 in zip(state, k1, k2, k3, k4))
+        state = tuple(
+            y + (h / 6.0) * (d1 + 2.0 * d2 + 2.0 * d3 + d4) for y, d1, d2, d3, d4 in zip(state, k1, k2, k3, k4)
+        )
     x_prop, A, Bm, Bp, S = state
     if not foh:
         Bp = np.zeros((K - 1, n, m))
     if not free_final_time:
         S = np.zeros((K - 1, n))
-    w = (x_prop - np.einsum("kij,kj->ki", A, X[:-1]) - np.einsum("kij,kj->ki", Bm, u0)
-         - np.einsum("kij,kj->ki", Bp, u1) - S * sigma)
+    w = (
+        x_prop
+        - np.einsum("kij,kj->ki", A, X[:-1])
+        - np.einsum("kij,kj->ki", Bm, u0)
+        - np.einsum("kij,kj->ki", Bp, u1)
+        - S * sigma
+    )
     return Discretization(A=A, Bm=Bm, Bp=Bp, S=S, w=w, x_prop=x_prop)
 
 
-def propagate(dynamics: DynamicsFn, x0: np.ndarray, U: np.ndarray, sigma: float, *,
-              hold: str = "foh", substeps: int = 50) -> np.ndarray:
+def propagate(
+    dynamics: DynamicsFn, x0: np.ndarray, U: np.ndarray, sigma: float, *, hold: str = "foh", substeps: int = 50
+) -> np.ndarray:
     """Single-shooting RK4 propagation of x0 (n,) under the interpolated controls U (K, m).
 
     Returns the states at the K nodes, (K, n). Used to check a plan against the nonlinear model.

@@ -26,9 +26,10 @@ import logging
 import math
 import sys
 import time
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import cvxpy as cp
 import numpy as np
@@ -49,8 +50,7 @@ def _positive(obj: Any, name: str, allow_zero: bool = False) -> None:
     v = getattr(obj, name)
     ok = isinstance(v, (int, float)) and math.isfinite(v) and (v >= 0 if allow_zero else v > 0)
     if not ok:
-        raise ValueError(f"{type(obj).__name__}.{name}={v!r} must be "
-                         f"{'>= 0' if allow_zero else '> 0'} and finite")
+        raise ValueError(f"{type(obj).__name__}.{name}={v!r} must be {'>= 0' if allow_zero else '> 0'} and finite")
 
 
 @dataclass(frozen=True)
@@ -99,8 +99,7 @@ class PaperParams:
             v = getattr(self, name)
             if len(v) != 3 or not all(math.isfinite(c) for c in v):
                 raise ValueError(f"PaperParams.{name}={v!r} must be 3 finite values")
-        for name, hi in (("gamma_gs", math.pi / 2), ("theta_max", math.pi),
-                         ("alpha_max", math.pi / 2)):
+        for name, hi in (("gamma_gs", math.pi / 2), ("theta_max", math.pi), ("alpha_max", math.pi / 2)):
             v = getattr(self, name)
             if not (0 < v < hi or (name == "theta_max" and v == hi)):
                 raise ValueError(f"PaperParams.{name}={v!r} must lie in (0, {hi:g}) rad")
@@ -125,37 +124,47 @@ PRINTED_M_MIN = 7 * 251.7137  # [N m], the paper's appendix-B value
 # Quaternion helpers (vectorised over a leading axis)
 # --------------------------------------------------------------------------------------------
 
+
 def dcm_GB(q: np.ndarray) -> np.ndarray:
     """C_GB (N, 3, 3) from scalar-first q (N, 4) (not renormalised): v_G = C_GB v_B."""
     q0, q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.stack([
-        np.stack([q0**2 + q1**2 - q2**2 - q3**2, 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2)], -1),
-        np.stack([2 * (q1 * q2 + q0 * q3), q0**2 - q1**2 + q2**2 - q3**2, 2 * (q2 * q3 - q0 * q1)], -1),
-        np.stack([2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0**2 - q1**2 - q2**2 + q3**2], -1),
-    ], axis=1)
+    return np.stack(
+        [
+            np.stack([q0**2 + q1**2 - q2**2 - q3**2, 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2)], -1),
+            np.stack([2 * (q1 * q2 + q0 * q3), q0**2 - q1**2 + q2**2 - q3**2, 2 * (q2 * q3 - q0 * q1)], -1),
+            np.stack([2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0**2 - q1**2 - q2**2 + q3**2], -1),
+        ],
+        axis=1,
+    )
 
 
 def omega_matrix(w: np.ndarray) -> np.ndarray:
     """Omega(omega_B) (N, 4, 4) of eq. 6: q_dot = 0.5 Omega q."""
     wx, wy, wz = w[:, 0], w[:, 1], w[:, 2]
     z = np.zeros_like(wx)
-    return np.stack([
-        np.stack([z, -wx, -wy, -wz], -1),
-        np.stack([wx, z, wz, -wy], -1),
-        np.stack([wy, -wz, z, wx], -1),
-        np.stack([wz, wy, -wx, z], -1),
-    ], axis=1)
+    return np.stack(
+        [
+            np.stack([z, -wx, -wy, -wz], -1),
+            np.stack([wx, z, wz, -wy], -1),
+            np.stack([wy, -wz, z, wx], -1),
+            np.stack([wz, wy, -wx, z], -1),
+        ],
+        axis=1,
+    )
 
 
 def xi_matrix(q: np.ndarray) -> np.ndarray:
     """Xi(q) (N, 4, 3) with Omega(w) q = Xi(q) w."""
     q0, q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.stack([
-        np.stack([-q1, -q2, -q3], -1),
-        np.stack([q0, -q3, q2], -1),
-        np.stack([q3, q0, -q1], -1),
-        np.stack([-q2, q1, q0], -1),
-    ], axis=1)
+    return np.stack(
+        [
+            np.stack([-q1, -q2, -q3], -1),
+            np.stack([q0, -q3, q2], -1),
+            np.stack([q3, q0, -q1], -1),
+            np.stack([-q2, q1, q0], -1),
+        ],
+        axis=1,
+    )
 
 
 def q_G_to_NED(q_GB: np.ndarray) -> np.ndarray:
@@ -170,6 +179,7 @@ def q_G_to_NED(q_GB: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 # The problem object
 # --------------------------------------------------------------------------------------------
+
 
 class PaperProblem:
     """The paper's problem for :class:`guidance.scvx.SCvxSolver` (fixed final time)."""
@@ -212,8 +222,9 @@ class PaperProblem:
         B[:, 10:13, 3:6] = np.diag(1.0 / self._I)
         return A, B
 
-    def discretize(self, X: np.ndarray, U: np.ndarray, sigma: float, *, hold: str, free_final_time: bool,
-                   substeps: int) -> Discretization:
+    def discretize(
+        self, X: np.ndarray, U: np.ndarray, sigma: float, *, hold: str, free_final_time: bool, substeps: int
+    ) -> Discretization:
         """The engine's RK4 discretization, with the quaternion norm kept as the exact flow keeps it.
 
         q_dot = 0.5 Omega(omega) q conserves |q| exactly, fixed-step RK4 does not (its drift grows
@@ -224,8 +235,9 @@ class PaperProblem:
         quaternion is therefore rescaled to the norm of q_k, the value of the exact flow, and the
         affine term w shifted by the same amount, so the model still reproduces x_prop.
         """
-        d = rk4_discretize(self.dynamics, self.jacobians, X, U, sigma, hold=hold,
-                           free_final_time=free_final_time, substeps=substeps)
+        d = rk4_discretize(
+            self.dynamics, self.jacobians, X, U, sigma, hold=hold, free_final_time=free_final_time, substeps=substeps
+        )
         q_prop = d.x_prop[:, 6:10]
         scale = np.linalg.norm(X[:-1, 6:10], axis=1) / np.linalg.norm(q_prop, axis=1)
         shift = q_prop * (scale[:, None] - 1.0)
@@ -241,8 +253,9 @@ class PaperProblem:
         v_s = max(1.0, float(np.max(np.abs(p.v0))))
         x_scale = np.concatenate([[r_s] * 3, [v_s] * 3, [1.0] * 4, [p.omega_max] * 3])
         u_scale = np.concatenate([[p.F_max] * 3, [p.M_max] * 3])
-        return Scaling(x_scale=x_scale, x_offset=np.zeros(N_X), u_scale=u_scale,
-                       u_offset=np.zeros(N_U), sigma_scale=p.t_f)
+        return Scaling(
+            x_scale=x_scale, x_offset=np.zeros(N_X), u_scale=u_scale, u_offset=np.zeros(N_U), sigma_scale=p.t_f
+        )
 
     def initial_guess(self, K: int) -> tuple[np.ndarray, np.ndarray, float]:
         """Straight-line r and v from the start to the target, level attitude, constant force."""
@@ -271,8 +284,12 @@ class PaperProblem:
         ac = a @ c
         # C(q) c = (q0^2 - |qv|^2) c + 2 (qv.c) qv + 2 q0 (qv x c)
         g_q0 = 2 * q0 * ac + 2 * np.einsum("ki,ki->k", a, np.cross(qv, c))
-        g_qv = (-2 * qv * ac[:, None] + 2 * c[None, :] * np.einsum("ki,ki->k", qv, a)[:, None]
-                + 2 * a * (qv @ c)[:, None] + 2 * q0[:, None] * np.cross(c, a))
+        g_qv = (
+            -2 * qv * ac[:, None]
+            + 2 * c[None, :] * np.einsum("ki,ki->k", qv, a)[:, None]
+            + 2 * a * (qv @ c)[:, None]
+            + 2 * q0[:, None] * np.cross(c, a)
+        )
         Cc = np.einsum("kij,j->ki", dcm_GB(q), c)
         g_v = Cc @ D_GI  # d/dv_I of v_G . (C c) with v_G = D v_I, D symmetric
         return np.hstack([g_q0[:, None], g_qv]), g_v
@@ -284,8 +301,7 @@ class PaperProblem:
             data["M_dir"] = _unit_rows(U[:, 3:6], np.array([0.0, 0.0, 1.0]))
         if p.aoa:
             Gq, Gv = self.aoa_gradients(X)
-            h = (np.einsum("ki,ki->k", Gq, X[:, 6:10]) + np.einsum("ki,ki->k", Gv, X[:, 3:6])
-                 - self.aoa_value(X))
+            h = np.einsum("ki,ki->k", Gq, X[:, 6:10]) + np.einsum("ki,ki->k", Gv, X[:, 3:6]) - self.aoa_value(X)
             data.update(aoa_Gq=Gq, aoa_Gv=Gv, aoa_h=h)
         return data
 
@@ -309,8 +325,10 @@ class PaperProblem:
         if p.M_min > 0:
             cons.append(cp.sum(cp.multiply(data["M_dir"], M), axis=1) >= p.M_min)
         if p.aoa:  # eq. 37 (body reading), linearised
-            cons.append(cp.sum(cp.multiply(data["aoa_Gq"], q), axis=1)
-                        + cp.sum(cp.multiply(data["aoa_Gv"], v), axis=1) <= data["aoa_h"])
+            cons.append(
+                cp.sum(cp.multiply(data["aoa_Gq"], q), axis=1) + cp.sum(cp.multiply(data["aoa_Gv"], v), axis=1)
+                <= data["aoa_h"]
+            )
         return cons
 
     def cost(self, x, u, sigma, data: Mapping[str, Any]):
@@ -318,8 +336,7 @@ class PaperProblem:
         each term normalised by its bound, O(1) per node, so that Table 3's w_v and w_Delta are
         weights relative to it (docs/guidance.md, "Cost scaling")."""
         p = self.params
-        return (cp.sum_squares(u[:, 0:3]) / p.F_max ** 2
-                + cp.sum_squares(u[:, 3:6]) / p.moment_cost_ref ** 2)
+        return cp.sum_squares(u[:, 0:3]) / p.F_max**2 + cp.sum_squares(u[:, 3:6]) / p.moment_cost_ref**2
 
     # ---- checks on a solution -----------------------------------------------------------------
     def constraint_violations(self, X: np.ndarray, U: np.ndarray) -> dict[str, float]:
@@ -352,9 +369,14 @@ class PaperProblem:
 
 def _skew(v: np.ndarray) -> np.ndarray:
     z = np.zeros(v.shape[0])
-    return np.stack([np.stack([z, -v[:, 2], v[:, 1]], -1),
-                     np.stack([v[:, 2], z, -v[:, 0]], -1),
-                     np.stack([-v[:, 1], v[:, 0], z], -1)], axis=1)
+    return np.stack(
+        [
+            np.stack([z, -v[:, 2], v[:, 1]], -1),
+            np.stack([v[:, 2], z, -v[:, 0]], -1),
+            np.stack([-v[:, 1], v[:, 0], z], -1),
+        ],
+        axis=1,
+    )
 
 
 def _unit_rows(V: np.ndarray, fallback: np.ndarray) -> np.ndarray:
@@ -366,6 +388,7 @@ def _unit_rows(V: np.ndarray, fallback: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 # The printed moment bounds are infeasible
 # --------------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class MomentBoundArgument:
@@ -387,8 +410,9 @@ def moment_bound_infeasibility(params: PaperParams, K: int = 70) -> MomentBoundA
     under the paper's Euler/ZOH step (and with FOH, under a bound that holds along the hold,
     by its midpoint): ||omega_1|| >= dt M_min / I_max while omega_0 = 0 and ||omega_1|| <= w_max."""
     dt = params.t_f / (K - 1)
-    return MomentBoundArgument(dt=dt, min_rate_change=dt * params.M_min / max(params.inertia),
-                               allowed_rate_change=params.omega_max)
+    return MomentBoundArgument(
+        dt=dt, min_rate_change=dt * params.M_min / max(params.inertia), allowed_rate_change=params.omega_max
+    )
 
 
 def moment_bound_subproblem_status(params: PaperParams, K: int = 70, seed: int = 0) -> str:
@@ -402,10 +426,15 @@ def moment_bound_subproblem_status(params: PaperParams, K: int = 70, seed: int =
     w = cp.Variable((K, 3))
     M = cp.Variable((K, 3))
     I = np.asarray(params.inertia)
-    cons = [w[0] == 0, w[K - 1] == 0, w[1:] == w[:-1] + dt * (M[:-1] @ np.diag(1.0 / I)),
-            cp.norm(w, 2, axis=1) <= params.omega_max, cp.norm(M, 2, axis=1) <= params.M_max,
-            cp.sum(cp.multiply(a, M), axis=1) >= params.M_min]
-    prob = cp.Problem(cp.Minimize(cp.sum_squares(M) / params.M_max ** 2), cons)
+    cons = [
+        w[0] == 0,
+        w[K - 1] == 0,
+        w[1:] == w[:-1] + dt * (M[:-1] @ np.diag(1.0 / I)),
+        cp.norm(w, 2, axis=1) <= params.omega_max,
+        cp.norm(M, 2, axis=1) <= params.M_max,
+        cp.sum(cp.multiply(a, M), axis=1) >= params.M_min,
+    ]
+    prob = cp.Problem(cp.Minimize(cp.sum_squares(M) / params.M_max**2), cons)
     prob.solve(solver=cp.CLARABEL)
     return str(prob.status)
 
@@ -413,6 +442,7 @@ def moment_bound_subproblem_status(params: PaperParams, K: int = 70, seed: int =
 # --------------------------------------------------------------------------------------------
 # Solving and evaluating
 # --------------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True, eq=False)
 class PaperSolution:
@@ -436,8 +466,7 @@ class PaperSolution:
         return max(self.violations.values())
 
 
-def solve_case(params: PaperParams, settings: SCvxSettings,
-               initial_guess: tuple | None = None) -> PaperSolution:
+def solve_case(params: PaperParams, settings: SCvxSettings, initial_guess: tuple | None = None) -> PaperSolution:
     problem = PaperProblem(params)
     result = SCvxSolver(problem, settings).solve(initial_guess)
     return evaluate(problem, result, settings)
@@ -448,10 +477,14 @@ def evaluate(problem: PaperProblem, result: SCvxResult, settings: SCvxSettings) 
     K = result.X.shape[0]
     X_prop = propagate(problem.dynamics, p.x0, result.U, result.sigma, hold=settings.hold)
     return PaperSolution(
-        params=p, result=result, t=np.linspace(0.0, result.sigma, K), X_prop=X_prop,
+        params=p,
+        result=result,
+        t=np.linspace(0.0, result.sigma, K),
+        X_prop=X_prop,
         final_position_error_m=float(np.linalg.norm(X_prop[-1, 0:3])),
         final_velocity_error_mps=float(np.linalg.norm(X_prop[-1, 3:6])),
-        violations=problem.constraint_violations(result.X, result.U))
+        violations=problem.constraint_violations(result.X, result.U),
+    )
 
 
 def sensitivity_cases(base: PaperParams) -> list[tuple[float, float, PaperParams]]:
@@ -487,6 +520,7 @@ def _case_summary(sol: PaperSolution) -> dict[str, Any]:
 # CLI
 # --------------------------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class PaperRunConfig:
     """What ``python -m guidance.paper`` runs. out: output directory; K: nodes; sensitivity:
@@ -512,8 +546,13 @@ def run(config: PaperRunConfig, progress=None) -> dict[str, Any]:
     say = progress if progress is not None else (lambda s: None)
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
-    settings = SCvxSettings(K=config.K, trust_region=config.trust_region, hold=config.hold,
-                            build=config.build, max_iterations=config.max_iterations)
+    settings = SCvxSettings(
+        K=config.K,
+        trust_region=config.trust_region,
+        hold=config.hold,
+        build=config.build,
+        max_iterations=config.max_iterations,
+    )
     base = PaperParams(M_min=PRINTED_M_MIN if config.printed_moment_bound else 0.0)
     arg = moment_bound_infeasibility(replace(base, M_min=PRINTED_M_MIN), config.K)
     cases = sensitivity_cases(base) if config.sensitivity else [(1.0, 1.0, base)]
@@ -525,9 +564,11 @@ def run(config: PaperRunConfig, progress=None) -> dict[str, Any]:
         sols.append(sol)
         e = {"r0_scale": rs, "v0_scale": vs, **_case_summary(sol)}
         entries.append(e)
-        say(f"case r0x{rs:<4g} v0x{vs:<4g}: {e['status']:<14} it={e['iterations']:2d} "
+        say(
+            f"case r0x{rs:<4g} v0x{vs:<4g}: {e['status']:<14} it={e['iterations']:2d} "
             f"|r_f|={e['final_position_error_m']:.2e} m |v_f|={e['final_velocity_error_mps']:.2e}"
-            f" m/s viol={e['max_constraint_violation']:.1e} t={e['solve_time_s']:.2f}s")
+            f" m/s viol={e['max_constraint_violation']:.1e} t={e['solve_time_s']:.2f}s"
+        )
     nominal = sols[0]
     summary = {
         **_case_summary(nominal),
@@ -536,9 +577,12 @@ def run(config: PaperRunConfig, progress=None) -> dict[str, Any]:
         "all_cases_converged": all(e["converged"] for e in entries),
         "total_time_s": time.perf_counter() - t0,
         "printed_moment_bound_argument": {
-            "M_min_printed_Nm": PRINTED_M_MIN, "dt_s": arg.dt,
+            "M_min_printed_Nm": PRINTED_M_MIN,
+            "dt_s": arg.dt,
             "min_rate_change_rad_s": arg.min_rate_change,
-            "allowed_rate_change_rad_s": arg.allowed_rate_change, "infeasible": arg.infeasible},
+            "allowed_rate_change_rad_s": arg.allowed_rate_change,
+            "infeasible": arg.infeasible,
+        },
         "config": asdict(config),
         "params": asdict(base),
         "settings": asdict(settings),
@@ -547,12 +591,17 @@ def run(config: PaperRunConfig, progress=None) -> dict[str, Any]:
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     _save_solution(out / "solution.npz", nominal)
     if config.sensitivity:
-        np.savez(out / "sensitivity.npz",
-                 r0_scale=np.array([c[0] for c in cases]), v0_scale=np.array([c[1] for c in cases]),
-                 t=np.stack([s.t for s in sols]), r_I=np.stack([s.result.X[:, 0:3] for s in sols]),
-                 v_I=np.stack([s.result.X[:, 3:6] for s in sols]))
+        np.savez(
+            out / "sensitivity.npz",
+            r0_scale=np.array([c[0] for c in cases]),
+            v0_scale=np.array([c[1] for c in cases]),
+            t=np.stack([s.t for s in sols]),
+            r_I=np.stack([s.result.X[:, 0:3] for s in sols]),
+            v_I=np.stack([s.result.X[:, 3:6] for s in sols]),
+        )
     if config.plots:
         from guidance import paper_plots
+
         paper_plots.plot_all(out)
     return summary
 
@@ -560,12 +609,22 @@ def run(config: PaperRunConfig, progress=None) -> dict[str, Any]:
 def _save_solution(path: Path, sol: PaperSolution) -> None:
     X, U = sol.result.X, sol.result.U
     it = sol.result.iterations
-    np.savez(path, t=sol.t, r_I=X[:, 0:3], v_I=X[:, 3:6], q=X[:, 6:10],
-             q_NB=q_G_to_NED(X[:, 6:10]), omega_B=X[:, 10:13], F_I=U[:, 0:3], M_B=U[:, 3:6],
-             r_I_prop=sol.X_prop[:, 0:3], v_I_prop=sol.X_prop[:, 3:6],
-             history_virtual_control=np.array([r.virtual_control_norm for r in it]),
-             history_step=np.array([r.step_size for r in it]),
-             history_defect=np.array([r.defect for r in it]))
+    np.savez(
+        path,
+        t=sol.t,
+        r_I=X[:, 0:3],
+        v_I=X[:, 3:6],
+        q=X[:, 6:10],
+        q_NB=q_G_to_NED(X[:, 6:10]),
+        omega_B=X[:, 10:13],
+        F_I=U[:, 0:3],
+        M_B=U[:, 3:6],
+        r_I_prop=sol.X_prop[:, 0:3],
+        v_I_prop=sol.X_prop[:, 3:6],
+        history_virtual_control=np.array([r.virtual_control_norm for r in it]),
+        history_step=np.array([r.step_size for r in it]),
+        history_defect=np.array([r.defect for r in it]),
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -575,23 +634,37 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-iterations", type=int, default=10, help="SCvx iteration cap i_max (Table 3: 10)")
     ap.add_argument("--no-sensitivity", action="store_true", help="solve the nominal case only")
     ap.add_argument("--no-plots", action="store_true")
-    ap.add_argument("--printed-moment-bound", action="store_true",
-                    help="use the paper's M_min = 7 F_min (infeasible) instead of M_min = 0")
+    ap.add_argument(
+        "--printed-moment-bound",
+        action="store_true",
+        help="use the paper's M_min = 7 F_min (infeasible) instead of M_min = 0",
+    )
     ap.add_argument("--trust-region", choices=("penalized", "adaptive"), default="penalized")
     ap.add_argument("--hold", choices=("foh", "zoh"), default="foh")
     ap.add_argument("--build", choices=("parametric", "rebuild"), default="rebuild")
     ap.add_argument("-v", "--verbose", action="store_true", help="log SCvx iterations")
     a = ap.parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if a.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
-    cfg = PaperRunConfig(out=a.out, K=a.K, sensitivity=not a.no_sensitivity,
-                         printed_moment_bound=a.printed_moment_bound, trust_region=a.trust_region,
-                         hold=a.hold, build=a.build, plots=not a.no_plots, max_iterations=a.max_iterations)
+    logging.basicConfig(
+        level=logging.DEBUG if a.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
+    )
+    cfg = PaperRunConfig(
+        out=a.out,
+        K=a.K,
+        sensitivity=not a.no_sensitivity,
+        printed_moment_bound=a.printed_moment_bound,
+        trust_region=a.trust_region,
+        hold=a.hold,
+        build=a.build,
+        plots=not a.no_plots,
+        max_iterations=a.max_iterations,
+    )
     summary = run(cfg, progress=lambda s: print(s, flush=True))
-    print(f"nominal: converged={summary['converged']} iterations={summary['iterations']} "
-          f"|r_f|={summary['final_position_error_m']:.3e} m "
-          f"|v_f|={summary['final_velocity_error_mps']:.3e} m/s "
-          f"max violation={summary['max_constraint_violation']:.2e}; wrote {a.out}")
+    print(
+        f"nominal: converged={summary['converged']} iterations={summary['iterations']} "
+        f"|r_f|={summary['final_position_error_m']:.3e} m "
+        f"|v_f|={summary['final_velocity_error_mps']:.3e} m/s "
+        f"max violation={summary['max_constraint_violation']:.2e}; wrote {a.out}"
+    )
     return 0 if summary["converged"] else 1
 
 

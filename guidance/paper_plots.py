@@ -11,8 +11,8 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
 ENU = ("Easting", "Northing", "Up")
 
@@ -33,8 +33,10 @@ def plot_all(out_dir: str | Path) -> list[Path]:
         written.append(out / name)
         return plt.subplots(figsize=(6.4, 4.2))
 
-    for arr, unit, name, title in ((r, "m", "fig05_position_components.png", "Position"),
-                                   (v, "m/s", "fig06_velocity_components.png", "Velocity")):
+    for arr, unit, name, title in (
+        (r, "m", "fig05_position_components.png", "Position"),
+        (v, "m/s", "fig06_velocity_components.png", "Velocity"),
+    ):
         fig, ax = new(name)
         for i, st in enumerate(("b-", "k--", "r-")):
             ax.plot(t, arr[:, i], st, lw=2, label=ENU[i])
@@ -42,8 +44,10 @@ def plot_all(out_dir: str | Path) -> list[Path]:
         ax.grid(True)
         ax.legend()
         _save(fig, written[-1])
-    for arr, unit, name, title in ((r, "m", "fig07_position_norm.png", "Position"),
-                                   (v, "m/s", "fig08_velocity_norm.png", "Velocity")):
+    for arr, unit, name, title in (
+        (r, "m", "fig07_position_norm.png", "Position"),
+        (v, "m/s", "fig08_velocity_norm.png", "Velocity"),
+    ):
         fig, ax = new(name)
         ax.plot(t, np.linalg.norm(arr, axis=1), lw=2)
         ax.set(xlabel="Time (s)", ylabel=f"|{title.lower()}| ({unit})", title=f"{title} vs time")
@@ -60,8 +64,7 @@ def plot_all(out_dir: str | Path) -> list[Path]:
     fig, ax = new("fig10_trajectory_in_plane.png")
     ax.plot(r[:, 0], r[:, 2], "b-", label="trajectory")
     Fd = F / np.maximum(np.linalg.norm(F, axis=1, keepdims=True), 1e-9)
-    ax.quiver(r[:, 0], r[:, 2], Fd[:, 0], Fd[:, 2], color="r", angles="xy", scale=25,
-              label="force direction")
+    ax.quiver(r[:, 0], r[:, 2], Fd[:, 0], Fd[:, 2], color="r", angles="xy", scale=25, label="force direction")
     ax.set(xlabel="Easting (m)", ylabel="Up (m)", title="Flight trajectory (in-plane)")
     ax.grid(True)
     ax.legend()
@@ -71,8 +74,7 @@ def plot_all(out_dir: str | Path) -> list[Path]:
     ax3 = fig.add_subplot(projection="3d")
     ax3.plot(r[:, 0], r[:, 1], r[:, 2], "b-")
     ax3.scatter(r[:, 0], r[:, 1], r[:, 2], s=6)
-    ax3.set(xlabel="Easting (m)", ylabel="Northing (m)", zlabel="Up (m)",
-            title="Flight trajectory (3D)")
+    ax3.set(xlabel="Easting (m)", ylabel="Northing (m)", zlabel="Up (m)", title="Flight trajectory (3D)")
     _save(fig, written[-1])
     fig, ax = new("fig_force_norm.png")
     ax.plot(t, np.linalg.norm(F, axis=1), lw=2)
@@ -82,8 +84,7 @@ def plot_all(out_dir: str | Path) -> list[Path]:
     fig, ax = new("fig_angular_velocity.png")
     for i, lab in enumerate(("omega_x", "omega_y", "omega_z")):
         ax.plot(t, w[:, i], lw=2, label=lab)
-    ax.set(xlabel="Time (s)", ylabel="Angular velocity (rad/s)",
-           title="Angular velocity components vs time")
+    ax.set(xlabel="Time (s)", ylabel="Angular velocity (rad/s)", title="Angular velocity components vs time")
     ax.grid(True)
     ax.legend()
     _save(fig, written[-1])
@@ -99,8 +100,10 @@ def plot_all(out_dir: str | Path) -> list[Path]:
     sens_path = out / "sensitivity.npz"
     if sens_path.exists():
         z = np.load(sens_path)
-        for key, unit, name, title in (("r_I", "m", "fig12_sensitivity_position.png", "Position"),
-                                       ("v_I", "m/s", "fig13_sensitivity_velocity.png", "Velocity")):
+        for key, unit, name, title in (
+            ("r_I", "m", "fig12_sensitivity_position.png", "Position"),
+            ("v_I", "m/s", "fig13_sensitivity_velocity.png", "Velocity"),
+        ):
             written.append(out / name)
             fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
             for c in range(z["t"].shape[0]):
@@ -109,13 +112,11 @@ def plot_all(out_dir: str | Path) -> list[Path]:
                 lab = f"r0 x{rs:g}" if col == 0 else f"v0 x{vs:g}"
                 if rs == 1.0 and vs == 1.0:
                     for a in axes:
-                        a.plot(z["t"][c], np.linalg.norm(z[key][c], axis=1), "k-", lw=2.5,
-                               label="nominal")
+                        a.plot(z["t"][c], np.linalg.norm(z[key][c], axis=1), "k-", lw=2.5, label="nominal")
                     continue
                 axes[col].plot(z["t"][c], np.linalg.norm(z[key][c], axis=1), label=lab)
             for a, what in zip(axes, ("initial position", "initial velocity")):
-                a.set(xlabel="Time (s)", ylabel=f"|{title.lower()}| ({unit})",
-                      title=f"{title} profile, varying {what}")
+                a.set(xlabel="Time (s)", ylabel=f"|{title.lower()}| ({unit})", title=f"{title} profile, varying {what}")
                 a.grid(True)
                 a.legend(fontsize=7)
             _save(fig, written[-1])

@@ -25,16 +25,25 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import cvxpy as cp
 import numba as nb
 import numpy as np
 
-from titan_env.core.dynamics import (Model, aero_loads, derivative, derivative_batch, integrate, jacobians,
-                                     jacobians_batch, simulate)
-from titan_env.core.params import _check
+from titan_env.core.dynamics import (
+    Model,
+    aero_loads,
+    derivative,
+    derivative_batch,
+    integrate,
+    jacobians,
+    jacobians_batch,
+    simulate,
+)
+from titan_env.core.validation import check_range
 
 from .discretize import Discretization, discretize
 from .scvx import TRUST_REGIONS, Scaling, SCvxResult, SCvxSettings, SCvxSolver
@@ -53,9 +62,9 @@ class ParafoilGuidanceSettings:
     brake_rate_max: brake command rate bound [1/s] (full travel in 1/rate seconds).
     w_miss [1/m], w_effort [1/s], w_heading [s/m], w_glide_slope [1/m] (exact penalty on the
     glide-slope violation, summed over nodes), w_distance [1/(m^2 s)] (running squared horizontal
-    distance from the target, smooth so that SCvx converges fast): cost weights; heading_min_wind, heading_full_wind: the into-the-wind
-    touchdown term is off below the first estimated wind speed [m/s] and ramps up to w_heading at
-    the second (a weak wind's direction is noise).
+    distance from the target, smooth so that SCvx converges fast): cost weights; heading_min_wind,
+    heading_full_wind: the into-the-wind touchdown term is off below the first estimated wind
+    speed [m/s] and ramps up to w_heading at the second (a weak wind's direction is noise).
     nominal_dt: node spacing [s] used for the effort weight (the flight's dt is sigma/(K-1)).
     sigma_min, sigma_max: bounds on the time to touchdown [s].
     brake_margin, brake_margin_ramp: constraint tightening against the unknown wind (robust MPC):
@@ -88,20 +97,20 @@ class ParafoilGuidanceSettings:
     brake_margin_ramp: float = 10.0
 
     def __post_init__(self) -> None:
-        _check(self, "glide_slope", 0.0, math.pi / 2, hi_open=True)
-        _check(self, "cone_apex_radius", 0.0, 1e4)
-        _check(self, "tilt_max", 0.0, math.pi, lo_open=True)
-        _check(self, "omega_max", 0.0, 10.0, lo_open=True)
-        _check(self, "alpha_max", 0.0, math.pi / 2, lo_open=True)
-        _check(self, "brake_rate_max", 0.0, 1e3, lo_open=True)
+        check_range(self, "glide_slope", 0.0, math.pi / 2, hi_open=True)
+        check_range(self, "cone_apex_radius", 0.0, 1e4)
+        check_range(self, "tilt_max", 0.0, math.pi, lo_open=True)
+        check_range(self, "omega_max", 0.0, 10.0, lo_open=True)
+        check_range(self, "alpha_max", 0.0, math.pi / 2, lo_open=True)
+        check_range(self, "brake_rate_max", 0.0, 1e3, lo_open=True)
         for name in ("w_miss", "w_effort", "w_heading", "w_glide_slope", "w_distance", "heading_min_wind"):
-            _check(self, name, 0.0, 1e6)
-        _check(self, "heading_full_wind", self.heading_min_wind, 1e3, lo_open=True)
-        _check(self, "nominal_dt", 1e-3, 100.0)
-        _check(self, "sigma_min", 1e-3, 1e4)
-        _check(self, "sigma_max", self.sigma_min, 1e5)
-        _check(self, "brake_margin", 0.0, 0.5, hi_open=True)
-        _check(self, "brake_margin_ramp", 0.0, 1e4, lo_open=True)
+            check_range(self, name, 0.0, 1e6)
+        check_range(self, "heading_full_wind", self.heading_min_wind, 1e3, lo_open=True)
+        check_range(self, "nominal_dt", 1e-3, 100.0)
+        check_range(self, "sigma_min", 1e-3, 1e4)
+        check_range(self, "sigma_max", self.sigma_min, 1e5)
+        check_range(self, "brake_margin", 0.0, 0.5, hi_open=True)
+        check_range(self, "brake_margin_ramp", 0.0, 1e4, lo_open=True)
 
 
 @nb.njit(cache=True)
@@ -181,7 +190,7 @@ def _discretize_foh(X, U, sigma, w, p, substeps, free_final_time, jacobian_hold)
             P3 = M @ (Phi + 0.5 * h * P2)
             P4 = M @ (Phi + h * P3)
             Phi = Phi + h / 6.0 * (P1 + 2.0 * P2 + 2.0 * P3 + P4)
-            for (Y, c) in ((Bm, 0), (Bp, 1)):
+            for Y, c in ((Bm, 0), (Bp, 1)):
                 g0 = Bs * (l0 if c == 1 else 1.0 - l0)
                 gh = Bs * (lh if c == 1 else 1.0 - lh)
                 g1 = Bs * (l1 if c == 1 else 1.0 - l1)
@@ -241,8 +250,13 @@ class ParafoilProblem:
     #: when its first re-plan comes starts the ramp there, see ``ParafoilPlanner.plan``)
     tighten_from = 0.0
 
-    def __init__(self, model: Model, x0: np.ndarray, wind_N: np.ndarray | None = None,
-                 settings: ParafoilGuidanceSettings | None = None) -> None:
+    def __init__(
+        self,
+        model: Model,
+        x0: np.ndarray,
+        wind_N: np.ndarray | None = None,
+        settings: ParafoilGuidanceSettings | None = None,
+    ) -> None:
         self.model = model
         self.settings = settings or ParafoilGuidanceSettings()
         self.x0 = np.asarray(x0, dtype=float).copy()
@@ -258,24 +272,44 @@ class ParafoilProblem:
     def discretize(self, X, U, sigma, *, hold="foh", free_final_time=True, substeps=8) -> Discretization:
         """The engine's discretization hook: a compiled FOH scheme (``_discretize_foh``)."""
         if hold != "foh":
-            return discretize(self.dynamics, self.jacobians, X, U, sigma, hold=hold,
-                              free_final_time=free_final_time, substeps=substeps)
+            return discretize(
+                self.dynamics,
+                self.jacobians,
+                X,
+                U,
+                sigma,
+                hold=hold,
+                free_final_time=free_final_time,
+                substeps=substeps,
+            )
         X = np.ascontiguousarray(X, dtype=float)
         U = np.ascontiguousarray(U, dtype=float)
         n_int = X.shape[0] - 1
         per = self.interval_substeps
         if per is None or len(per) != n_int:
             per = np.full(n_int, int(substeps), dtype=np.int64)
-        A, Bm, Bp, S, x_prop = _discretize_foh(X, U, float(sigma), self.wind_N, self.model.p, per,
-                                               bool(free_final_time), float(self.jacobian_hold))
-        w = (x_prop - np.einsum("kij,kj->ki", A, X[:-1]) - np.einsum("kij,kj->ki", Bm, U[:-1])
-             - np.einsum("kij,kj->ki", Bp, U[1:]) - S * sigma)
+        A, Bm, Bp, S, x_prop = _discretize_foh(
+            X, U, float(sigma), self.wind_N, self.model.p, per, bool(free_final_time), float(self.jacobian_hold)
+        )
+        w = (
+            x_prop
+            - np.einsum("kij,kj->ki", A, X[:-1])
+            - np.einsum("kij,kj->ki", Bm, U[:-1])
+            - np.einsum("kij,kj->ki", Bp, U[1:])
+            - S * sigma
+        )
         return Discretization(A=A, Bm=Bm, Bp=Bp, S=S, w=w, x_prop=x_prop)
 
     def scaling(self) -> Scaling:
         x_scale = np.array([50.0] * 3 + [5.0] * 3 + [1.0] * 4 + [0.2] * 3 + [1.0] * 2)
-        return Scaling(x_scale=x_scale, x_offset=np.zeros(15), u_scale=np.ones(2), u_offset=np.zeros(2),
-                       sigma_scale=50.0, sigma_offset=0.0)
+        return Scaling(
+            x_scale=x_scale,
+            x_offset=np.zeros(15),
+            u_scale=np.ones(2),
+            u_offset=np.zeros(2),
+            sigma_scale=50.0,
+            sigma_offset=0.0,
+        )
 
     # -- initial guess: the best constant-brake glide -------------------------------------------
     def initial_guess(self, K: int) -> tuple[np.ndarray, np.ndarray, float]:
@@ -364,19 +398,25 @@ class ParafoilProblem:
         da = u[:, 1] - u[:, 0]
         v_f = x[K - 1, 3:5]
         # eq. 34 as an exact penalty: tan(gamma) (||r_xy|| - r_apex) - h <= 0
-        cone = cp.sum(cp.pos(math.tan(s.glide_slope) * (cp.norm(x[1:, 0:2], 2, axis=1) - s.cone_apex_radius)
-                             + x[1:, 2]))
+        cone = cp.sum(
+            cp.pos(math.tan(s.glide_slope) * (cp.norm(x[1:, 0:2], 2, axis=1) - s.cone_apex_radius) + x[1:, 2])
+        )
         # running distance from the target: keeps the energy-burning loiter close to it, a margin
         # against the wind the plan cannot know
         dist = cp.sum_squares(x[1:, 0:2])
-        return (s.w_miss * cp.norm(x[K - 1, 0:2], 2) + s.w_glide_slope * cone
-                + s.w_distance * s.nominal_dt * dist
-                + s.w_effort * s.nominal_dt * (cp.sum_squares(ds) + cp.sum_squares(da))
-                + cp.abs(data["cross_dir"] @ v_f) + cp.pos(data["wind_dir"] @ v_f))
+        return (
+            s.w_miss * cp.norm(x[K - 1, 0:2], 2)
+            + s.w_glide_slope * cone
+            + s.w_distance * s.nominal_dt * dist
+            + s.w_effort * s.nominal_dt * (cp.sum_squares(ds) + cp.sum_squares(da))
+            + cp.abs(data["cross_dir"] @ v_f)
+            + cp.pos(data["wind_dir"] @ v_f)
+        )
 
 
-def cost_terms(problem: ParafoilProblem, X: np.ndarray, U: np.ndarray, data: Mapping[str, Any] | None = None
-               ) -> dict[str, float]:
+def cost_terms(
+    problem: ParafoilProblem, X: np.ndarray, U: np.ndarray, data: Mapping[str, Any] | None = None
+) -> dict[str, float]:
     """The plan cost's terms evaluated on a trajectory (diagnostics, reports and the SCvx merit);
     ``data`` defaults to the problem's reference data at (X, U)."""
     s = problem.settings
@@ -385,9 +425,13 @@ def cost_terms(problem: ParafoilProblem, X: np.ndarray, U: np.ndarray, data: Map
     r = np.linalg.norm(X[:, 0:2], axis=1)
     cone = np.maximum(0.0, math.tan(s.glide_slope) * (r[1:] - s.cone_apex_radius) + X[1:, 2])
     v_f = X[-1, 3:5]
-    return {"miss": s.w_miss * r[-1], "effort": s.w_effort * s.nominal_dt * float(ds @ ds + da @ da),
-            "glide_slope": s.w_glide_slope * float(cone.sum()), "distance": s.w_distance * s.nominal_dt * float(r[1:] @ r[1:]),
-            "heading": float(abs(d["cross_dir"] @ v_f) + max(0.0, d["wind_dir"] @ v_f))}
+    return {
+        "miss": s.w_miss * r[-1],
+        "effort": s.w_effort * s.nominal_dt * float(ds @ ds + da @ da),
+        "glide_slope": s.w_glide_slope * float(cone.sum()),
+        "distance": s.w_distance * s.nominal_dt * float(r[1:] @ r[1:]),
+        "heading": float(abs(d["cross_dir"] @ v_f) + max(0.0, d["wind_dir"] @ v_f)),
+    }
 
 
 @dataclass(frozen=True)
@@ -419,8 +463,9 @@ class Plan:
         return resample(self.t, self.X, t), U, t_go
 
 
-def propagate(model: Model, x0: np.ndarray, plan: Plan, wind_N: np.ndarray, dt: float = 0.1,
-              substeps: int = 4) -> tuple[np.ndarray, np.ndarray]:
+def propagate(
+    model: Model, x0: np.ndarray, plan: Plan, wind_N: np.ndarray, dt: float = 0.1, substeps: int = 4
+) -> tuple[np.ndarray, np.ndarray]:
     """Fly the plan's commands open loop on the nonlinear dynamics (commands sampled every dt as
     the environment does). Returns (times (N,), states (N, 15)), ending at touchdown."""
     x = np.asarray(x0, dtype=float).copy()
@@ -454,18 +499,32 @@ class ParafoilPlanner:
     stability_margin = 2.0
     max_substep = 0.5
 
-    def __init__(self, model: Model, settings: ParafoilGuidanceSettings | None = None,
-                 scvx: SCvxSettings | None = None, replan_trust_region: str | None = "adaptive") -> None:
+    def __init__(
+        self,
+        model: Model,
+        settings: ParafoilGuidanceSettings | None = None,
+        scvx: SCvxSettings | None = None,
+        replan_trust_region: str | None = "adaptive",
+    ) -> None:
         if replan_trust_region is not None and replan_trust_region not in TRUST_REGIONS:
-            raise ValueError(f"replan_trust_region = {replan_trust_region!r}; allowed: {list(TRUST_REGIONS)} "
-                             "or None (the SCvx settings' own)")
+            raise ValueError(
+                f"replan_trust_region = {replan_trust_region!r}; allowed: {list(TRUST_REGIONS)} "
+                "or None (the SCvx settings' own)"
+            )
         self.replan_trust_region = replan_trust_region
         self.problem = ParafoilProblem(model, np.zeros(15), None, settings)
         self.scvx = scvx or SCvxSettings(K=20, max_iterations=10, build="parametric")
         self.solver = SCvxSolver(self.problem, self.scvx)
 
-    def plan(self, x0: np.ndarray, wind_N: np.ndarray, warm: Plan | None = None, elapsed: float = 0.0,
-             max_iterations: int | None = None, first_replan: float | None = None) -> Plan:
+    def plan(
+        self,
+        x0: np.ndarray,
+        wind_N: np.ndarray,
+        warm: Plan | None = None,
+        elapsed: float = 0.0,
+        max_iterations: int | None = None,
+        first_replan: float | None = None,
+    ) -> Plan:
         """A plan from state x0 (15,) in wind wind_N (3,) NED; warm-started from ``warm`` shifted by
         ``elapsed`` seconds when given, else from the constant-brake search.
 
@@ -499,8 +558,8 @@ class ParafoilPlanner:
         substeps = int(per.max())
         tr = self.scvx.trust_region if warm is None or self.replan_trust_region is None else self.replan_trust_region
         self.solver.settings = dataclasses.replace(
-            self.scvx, rk4_substeps=substeps, max_iterations=max_iterations or self.scvx.max_iterations,
-            trust_region=tr)
+            self.scvx, rk4_substeps=substeps, max_iterations=max_iterations or self.scvx.max_iterations, trust_region=tr
+        )
         result = self.solver.solve((X, U, sigma))
         t = np.linspace(0.0, result.sigma, K)
         return Plan(t=t, X=result.X, U=np.clip(result.U, 0.0, 1.0), result=result)

@@ -22,8 +22,9 @@ import enum
 import logging
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import cvxpy as cp
 import numpy as np
@@ -45,8 +46,10 @@ class SCvxError(RuntimeError):
 # Settings, records, results
 # --------------------------------------------------------------------------------------------
 
-def _check_range(name: str, value: float, lo: float | None = None, hi: float | None = None,
-                 lo_open: bool = False) -> None:
+
+def _check_range(
+    name: str, value: float, lo: float | None = None, hi: float | None = None, lo_open: bool = False
+) -> None:
     ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
     if ok and lo is not None:
         ok = value > lo if lo_open else value >= lo
@@ -55,8 +58,10 @@ def _check_range(name: str, value: float, lo: float | None = None, hi: float | N
     if not ok:
         lo_s = "-inf" if lo is None else f"{lo:g}"
         hi_s = "inf" if hi is None else f"{hi:g}"
-        raise ValueError(f"SCvxSettings.{name}={value!r} is outside the allowed range "
-                         f"{'(' if lo_open or lo is None else '['}{lo_s}, {hi_s}]")
+        raise ValueError(
+            f"SCvxSettings.{name}={value!r} is outside the allowed range "
+            f"{'(' if lo_open or lo is None else '['}{lo_s}, {hi_s}]"
+        )
 
 
 @dataclass(frozen=True)
@@ -123,11 +128,9 @@ class SCvxSettings:
         _check_range("shrink", self.shrink, 1.0, lo_open=True)
         _check_range("grow", self.grow, 1.0)
         _check_range("solver_tol", self.solver_tol, 0.0, 1e-2, lo_open=True)
-        for name, allowed in (("hold", HOLDS), ("trust_region", TRUST_REGIONS),
-                              ("build", BUILDS)):
+        for name, allowed in (("hold", HOLDS), ("trust_region", TRUST_REGIONS), ("build", BUILDS)):
             if getattr(self, name) not in allowed:
-                raise ValueError(f"SCvxSettings.{name}={getattr(self, name)!r} is not one of "
-                                 f"{allowed}")
+                raise ValueError(f"SCvxSettings.{name}={getattr(self, name)!r} is not one of {allowed}")
 
 
 class SolveStatus(str, enum.Enum):
@@ -208,6 +211,7 @@ class Scaling:
 # Problem protocol
 # --------------------------------------------------------------------------------------------
 
+
 @runtime_checkable
 class SCvxProblem(Protocol):
     """What a guidance problem supplies to :class:`SCvxSolver`.
@@ -249,18 +253,19 @@ class SCvxProblem(Protocol):
     def reference_data(self, X: np.ndarray, U: np.ndarray, sigma: float) -> dict[str, np.ndarray]:
         """Numerical arrays the convex constraints/cost take from the reference."""
 
-    def constraints(self, x: cp.Expression, u: cp.Expression, sigma: Any,
-                    data: Mapping[str, Any]) -> list[cp.Constraint]:
+    def constraints(
+        self, x: cp.Expression, u: cp.Expression, sigma: Any, data: Mapping[str, Any]
+    ) -> list[cp.Constraint]:
         """Convex (or linearised) path and boundary constraints."""
 
-    def cost(self, x: cp.Expression, u: cp.Expression, sigma: Any,
-             data: Mapping[str, Any]) -> cp.Expression:
+    def cost(self, x: cp.Expression, u: cp.Expression, sigma: Any, data: Mapping[str, Any]) -> cp.Expression:
         """Convex cost (without the engine's virtual-control and trust-region terms)."""
 
 
 # --------------------------------------------------------------------------------------------
 # Jacobian check
 # --------------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class JacobianCheck:
@@ -276,8 +281,7 @@ class JacobianCheck:
         return max(self.err_A / max(self.scale_A, 1.0), self.err_B / max(self.scale_B, 1.0))
 
 
-def check_jacobians(problem: SCvxProblem, X: np.ndarray, U: np.ndarray,
-                    eps: float = 1e-6) -> JacobianCheck:
+def check_jacobians(problem: SCvxProblem, X: np.ndarray, U: np.ndarray, eps: float = 1e-6) -> JacobianCheck:
     """Compare ``problem.jacobians`` with central finite differences of ``problem.dynamics``
     at the batch (X (N, n), U (N, m)); perturbations are vectorised over the batch."""
     X = np.asarray(X, dtype=float)
@@ -294,9 +298,12 @@ def check_jacobians(problem: SCvxProblem, X: np.ndarray, U: np.ndarray,
         d = np.zeros(m)
         d[j] = eps
         B_fd[:, :, j] = (problem.dynamics(X, U + d) - problem.dynamics(X, U - d)) / (2 * eps)
-    return JacobianCheck(err_A=float(np.max(np.abs(A - A_fd))),
-                         err_B=float(np.max(np.abs(B - B_fd))),
-                         scale_A=float(np.max(np.abs(A_fd))), scale_B=float(np.max(np.abs(B_fd))))
+    return JacobianCheck(
+        err_A=float(np.max(np.abs(A - A_fd))),
+        err_B=float(np.max(np.abs(B - B_fd))),
+        scale_A=float(np.max(np.abs(A_fd))),
+        scale_B=float(np.max(np.abs(B_fd))),
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -360,8 +367,9 @@ class SCvxSolver:
         return out
 
     # ---- formulation -------------------------------------------------------------------------
-    def _formulate(self, model: Mapping[str, Any], ref: Mapping[str, Any],
-                   data: Mapping[str, Any], sigma_fixed: float) -> _Subproblem:
+    def _formulate(
+        self, model: Mapping[str, Any], ref: Mapping[str, Any], data: Mapping[str, Any], sigma_fixed: float
+    ) -> _Subproblem:
         """Build the subproblem; model/ref/data values are Parameters or arrays alike."""
         st, pr = self.settings, self.problem
         K, n, m = st.K, pr.n_x, pr.n_u
@@ -372,10 +380,10 @@ class SCvxSolver:
 
         # Dynamics as elementwise products with per-column parameter arrays: DPP-friendly and
         # one (K-1, n) constraint for all intervals.
-        terms = [cp.multiply(model[f"A{j}"], xh[:-1, j:j + 1]) for j in range(n)]
-        terms += [cp.multiply(model[f"Bm{j}"], uh[:-1, j:j + 1]) for j in range(m)]
+        terms = [cp.multiply(model[f"A{j}"], xh[:-1, j : j + 1]) for j in range(n)]
+        terms += [cp.multiply(model[f"Bm{j}"], uh[:-1, j : j + 1]) for j in range(m)]
         if st.hold == "foh":
-            terms += [cp.multiply(model[f"Bp{j}"], uh[1:, j:j + 1]) for j in range(m)]
+            terms += [cp.multiply(model[f"Bp{j}"], uh[1:, j : j + 1]) for j in range(m)]
         if sh is not None:
             terms.append(model["S"] * sh)
         # The variable is nuh = w_v nu: the objective carries ||nuh||_1 (weight 1) and the dynamics
@@ -414,8 +422,10 @@ class SCvxSolver:
         data_p = {k: cp.Parameter(np.shape(v), name=f"data_{k}") for k, v in data_vals.items()}
         sub = self._formulate(model_p, ref_p, data_p, sigma_fixed)
         if not sub.problem.is_dcp(dpp=True):
-            raise SCvxError("the subproblem is not DPP; use SCvxSettings(build='rebuild') or make "
-                            "the problem's use of reference data DPP-compliant")
+            raise SCvxError(
+                "the subproblem is not DPP; use SCvxSettings(build='rebuild') or make "
+                "the problem's use of reference data DPP-compliant"
+            )
         sub.params = {**model_p, **ref_p}
         sub.data_params = data_p
         return sub
@@ -437,22 +447,35 @@ class SCvxSolver:
         X = np.array(X, dtype=float)
         U = np.array(U, dtype=float)
         if X.shape != (K, n) or U.shape != (K, m):
-            raise ValueError(f"initial guess shapes X{X.shape}, U{U.shape}; expected "
-                             f"X({K}, {n}), U({K}, {m}) for K={K}")
+            raise ValueError(
+                f"initial guess shapes X{X.shape}, U{U.shape}; expected X({K}, {n}), U({K}, {m}) for K={K}"
+            )
         sigma = float(sigma)
-        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U)) and math.isfinite(sigma)
-                and sigma > 0):
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U)) and math.isfinite(sigma) and sigma > 0):
             raise ValueError("initial guess must be finite with sigma > 0")
         return X, U, sigma
 
     def _discretize(self, X, U, sigma) -> Discretization:
         custom = getattr(self.problem, "discretize", None)
         if custom is not None:  # optional protocol hook: a problem's own (e.g. compiled) scheme
-            return custom(X, U, sigma, hold=self.settings.hold, free_final_time=self.problem.free_final_time,
-                          substeps=self.settings.rk4_substeps)
-        return discretize(self.problem.dynamics, self.problem.jacobians, X, U, sigma,
-                          hold=self.settings.hold, free_final_time=self.problem.free_final_time,
-                          substeps=self.settings.rk4_substeps)
+            return custom(
+                X,
+                U,
+                sigma,
+                hold=self.settings.hold,
+                free_final_time=self.problem.free_final_time,
+                substeps=self.settings.rk4_substeps,
+            )
+        return discretize(
+            self.problem.dynamics,
+            self.problem.jacobians,
+            X,
+            U,
+            sigma,
+            hold=self.settings.hold,
+            free_final_time=self.problem.free_final_time,
+            substeps=self.settings.rk4_substeps,
+        )
 
     def _defects(self, d: Discretization, X) -> np.ndarray:
         return (d.x_prop - X[1:]) / self._sx[None, :]
@@ -467,8 +490,7 @@ class SCvxSolver:
             cval = float(c.value) if hasattr(c, "value") else float(c)
         return cval + self.settings.w_v * float(np.sum(np.abs(self._defects(d, X))))
 
-    def solve(self, initial_guess: tuple[np.ndarray, np.ndarray, float] | None = None
-              ) -> SCvxResult:
+    def solve(self, initial_guess: tuple[np.ndarray, np.ndarray, float] | None = None) -> SCvxResult:
         """Run SCvx from ``initial_guess`` (X, U, sigma), default ``problem.initial_guess(K)``.
 
         Pass the previous plan to warm-start a re-plan.
@@ -481,24 +503,27 @@ class SCvxSolver:
         sigma_fixed = sigma
         d = self._discretize(X, U, sigma)
         if not all(np.all(np.isfinite(a)) for a in (d.A, d.Bm, d.Bp, d.w)):
-            raise SCvxError("non-finite discretization at the initial guess (dynamics or "
-                            "Jacobians returned NaN/inf)")
+            raise SCvxError("non-finite discretization at the initial guess (dynamics or Jacobians returned NaN/inf)")
         eta = st.eta0
         records: list[IterationRecord] = []
         status = SolveStatus.MAX_ITERATIONS
         message = ""
         solver_total = 0.0
         build_time = 0.0
-        opts = dict(tol_gap_abs=st.solver_tol, tol_gap_rel=st.solver_tol, tol_feas=st.solver_tol,
-                    max_iter=st.solver_max_iter)
-        if self._subs and pr.free_final_time is False and \
-                self._fixed_sigma is not None and self._fixed_sigma != sigma_fixed:
+        opts = dict(
+            tol_gap_abs=st.solver_tol, tol_gap_rel=st.solver_tol, tol_feas=st.solver_tol, max_iter=st.solver_max_iter
+        )
+        if (
+            self._subs
+            and pr.free_final_time is False
+            and self._fixed_sigma is not None
+            and self._fixed_sigma != sigma_fixed
+        ):
             self._subs.clear()  # fixed final time is baked into the build; rebuild for a new one
 
         for it in range(1, st.max_iterations + 1):
             t_it = time.perf_counter()
-            data_vals = {k: np.asarray(v, dtype=float)
-                         for k, v in pr.reference_data(X, U, sigma).items()}
+            data_vals = {k: np.asarray(v, dtype=float) for k, v in pr.reference_data(X, U, sigma).items()}
             Xh, Uh, shv = self._to_hat(X, U, sigma)
             model_vals = self._scaled_model(d)
             ref_vals: dict[str, Any] = {"xh": Xh, "uh": Uh}
@@ -511,7 +536,8 @@ class SCvxSolver:
                 if sub is None:
                     tb = time.perf_counter()
                     sub = self._subs[st.trust_region] = self._build_parametric(
-                        model_vals, ref_vals, data_vals, sigma_fixed)
+                        model_vals, ref_vals, data_vals, sigma_fixed
+                    )
                     self._fixed_sigma = sigma_fixed
                     build_time = time.perf_counter() - tb
                 self._fill(sub, model_vals, ref_vals, data_vals)
@@ -527,12 +553,24 @@ class SCvxSolver:
             stime = float(stime) if stime is not None else 0.0
             solver_total += stime
             if cvx_status not in _OK_STATUSES or sub.xh.value is None:
-                message = (f"subproblem of iteration {it} failed: cvxpy status {cvx_status!r}"
-                           f" (trust region {tr_value:g})")
+                message = (
+                    f"subproblem of iteration {it} failed: cvxpy status {cvx_status!r} (trust region {tr_value:g})"
+                )
                 logger.error("SCvx: %s", message)
-                records.append(IterationRecord(it, math.nan, math.nan, math.nan, math.nan,
-                                               tr_value, False, cvx_status, stime,
-                                               time.perf_counter() - t_it))
+                records.append(
+                    IterationRecord(
+                        it,
+                        math.nan,
+                        math.nan,
+                        math.nan,
+                        math.nan,
+                        tr_value,
+                        False,
+                        cvx_status,
+                        stime,
+                        time.perf_counter() - t_it,
+                    )
+                )
                 status = SolveStatus.FAILED
                 break
             if cvx_status == cp.OPTIMAL_INACCURATE:
@@ -551,9 +589,20 @@ class SCvxSolver:
             if not finite:
                 message = f"non-finite discretization of the iteration-{it} solution"
                 logger.error("SCvx: %s", message)
-                records.append(IterationRecord(it, cost_val, math.nan, nu_norm, step, tr_value,
-                                               False, cvx_status, stime,
-                                               time.perf_counter() - t_it))
+                records.append(
+                    IterationRecord(
+                        it,
+                        cost_val,
+                        math.nan,
+                        nu_norm,
+                        step,
+                        tr_value,
+                        False,
+                        cvx_status,
+                        stime,
+                        time.perf_counter() - t_it,
+                    )
+                )
                 status = SolveStatus.FAILED
                 break
             defect = float(np.max(np.abs(self._defects(dn, Xn))))
@@ -572,11 +621,30 @@ class SCvxSolver:
                     eta = max(eta / st.shrink, st.eta_min)
                 elif ratio >= st.rho2:
                     eta = min(eta * st.grow, st.eta_max)
-            rec = IterationRecord(it, cost_val, defect, nu_norm, step, tr_value, accepted,
-                                  cvx_status, stime, time.perf_counter() - t_it, ratio)
+            rec = IterationRecord(
+                it,
+                cost_val,
+                defect,
+                nu_norm,
+                step,
+                tr_value,
+                accepted,
+                cvx_status,
+                stime,
+                time.perf_counter() - t_it,
+                ratio,
+            )
             records.append(rec)
-            logger.debug("SCvx it %d: cost %.6g defect %.3g |nu| %.3g step %.3g tr %.3g acc %s",
-                         it, cost_val, defect, nu_norm, step, tr_value, accepted)
+            logger.debug(
+                "SCvx it %d: cost %.6g defect %.3g |nu| %.3g step %.3g tr %.3g acc %s",
+                it,
+                cost_val,
+                defect,
+                nu_norm,
+                step,
+                tr_value,
+                accepted,
+            )
             if accepted:
                 X, U, sigma, d = Xn, Un, sn, dn
                 if nu_norm <= st.nu_tol and step <= st.delta_tol:
@@ -584,15 +652,26 @@ class SCvxSolver:
                     break
         if status is SolveStatus.MAX_ITERATIONS:
             last = records[-1]
-            message = (f"not converged after {st.max_iterations} iterations: |nu| "
-                       f"{last.virtual_control_norm:.3g} (tol {st.nu_tol:g}), step "
-                       f"{last.step_size:.3g} (tol {st.delta_tol:g})")
+            message = (
+                f"not converged after {st.max_iterations} iterations: |nu| "
+                f"{last.virtual_control_norm:.3g} (tol {st.nu_tol:g}), step "
+                f"{last.step_size:.3g} (tol {st.delta_tol:g})"
+            )
             # The result's status carries it; callers that cap iterations on purpose (the expert's
             # warm re-plans) would otherwise flood the log.
             logger.info("SCvx: %s", message)
         wall = time.perf_counter() - t_start
-        logger.info("SCvx: %s in %d iterations, %.3f s wall, %.3f s solver", status.value,
-                    len(records), wall, solver_total)
-        return SCvxResult(status=status, X=X, U=U, sigma=float(sigma), iterations=tuple(records),
-                          wall_time_s=wall, solver_time_s=solver_total, message=message,
-                          first_build_time_s=build_time)
+        logger.info(
+            "SCvx: %s in %d iterations, %.3f s wall, %.3f s solver", status.value, len(records), wall, solver_total
+        )
+        return SCvxResult(
+            status=status,
+            X=X,
+            U=U,
+            sigma=float(sigma),
+            iterations=tuple(records),
+            wall_time_s=wall,
+            solver_time_s=solver_total,
+            message=message,
+            first_build_time_s=build_time,
+        )

@@ -17,10 +17,8 @@ import yaml
 import titan_env
 from agents import available_policies, load_policy, register_policy
 from agents.learned import LearnedResidualPolicy, load_vec_normalize, save_agent
-from agents.residual import (ResidualWrapper, compose_action, critic_parameters, make_residual_ppo,
-                             warm_up_critic)
-from agents.training import (ScenarioCycle, TrainConfig, parse_assignments, resolve_hyperparams, resume_files,
-                             train)
+from agents.residual import ResidualWrapper, compose_action, critic_parameters, make_residual_ppo, warm_up_critic
+from agents.training import ScenarioCycle, TrainConfig, parse_assignments, resolve_hyperparams, resume_files, train
 
 torch.set_num_threads(1)
 
@@ -69,9 +67,19 @@ def _vec_residual(prior, n_envs=1, **env_kwargs):
 
 
 def _config(tmp_path, agent, **kw):
-    base = dict(agent=agent, timesteps=128, n_envs=1, out=str(tmp_path / "runs"), prior="test-heading",
-                hyperparams=dict(TINY), env_kwargs=dict(SHORT), eval_freq=0, checkpoint_freq=0,
-                progress_bar=False, tensorboard=False)
+    base = dict(
+        agent=agent,
+        timesteps=128,
+        n_envs=1,
+        out=str(tmp_path / "runs"),
+        prior="test-heading",
+        hyperparams=dict(TINY),
+        env_kwargs=dict(SHORT),
+        eval_freq=0,
+        checkpoint_freq=0,
+        progress_bar=False,
+        tensorboard=False,
+    )
     if agent == "ppo":
         base.pop("prior")
     base.update(kw)
@@ -90,8 +98,9 @@ def test_wrapper_appends_prior_action_and_resets_prior():
     raw = obs[:15]
     np.testing.assert_array_equal(obs[15:], prior.predict(raw)[0])
     obs2, _, _, _, info = env.step(np.array([0.4, -2.0]))  # the residual is clipped to [-1, 1]
-    np.testing.assert_allclose(info["applied_action"], np.clip(info["prior_action"] + 0.5 * np.array([0.4, -1.0]),
-                                                               -1, 1), atol=1e-6)
+    np.testing.assert_allclose(
+        info["applied_action"], np.clip(info["prior_action"] + 0.5 * np.array([0.4, -1.0]), -1, 1), atol=1e-6
+    )
     assert prior.starts[-1] is False
     env.reset(seed=1)
     assert prior.resets == 2 and prior.starts[-1] is True
@@ -118,8 +127,19 @@ def test_fresh_residual_reproduces_prior_exactly(tmp_path):
         n_pulled += int(np.any(infos[0]["prior_action"] > -1.0))
     assert n_pulled > 0  # the prior actually steered
     # and so does the saved agent composed with a fresh prior, on raw observations
-    save_agent(tmp_path, model, env, {"agent": "residual", "obs_dim": 17, "normalize": True,
-                                      "residual_scale": 0.5, "prior": "test-heading", "prior_kwargs": {}})
+    save_agent(
+        tmp_path,
+        model,
+        env,
+        {
+            "agent": "residual",
+            "obs_dim": 17,
+            "normalize": True,
+            "residual_scale": 0.5,
+            "prior": "test-heading",
+            "prior_kwargs": {},
+        },
+    )
     raw_env = gym.make(titan_env.ENV_ID, **SHORT, start="random")
     policy = load_policy("residual", raw_env, path=tmp_path)
     assert isinstance(policy, LearnedResidualPolicy) and isinstance(policy.prior, HeadingPrior)
@@ -139,13 +159,21 @@ def test_fresh_residual_reproduces_prior_exactly(tmp_path):
 @pytest.mark.parametrize("agent", ["ppo", "residual"])
 def test_tiny_learn_writes_a_loadable_run(tmp_path, agent):
     warm = {"critic_warmup_steps": 64, "critic_warmup_epochs": 1} if agent == "residual" else {}
-    cfg = _config(tmp_path, agent, timesteps=256, eval_freq=128, eval_episodes=1, checkpoint_freq=128,
-                  tensorboard=True, **warm)
+    cfg = _config(
+        tmp_path, agent, timesteps=256, eval_freq=128, eval_episodes=1, checkpoint_freq=128, tensorboard=True, **warm
+    )
     run = train(cfg)
     assert run.name.startswith(f"{agent}_s0_")
-    for f in ("config.yaml", "model.zip", "vecnormalize.pkl", "agent.json", "eval/evaluations.npz",
-              "best/model.zip", "checkpoints/rl_model_256_steps.zip",
-              "checkpoints/rl_model_vecnormalize_256_steps.pkl"):
+    for f in (
+        "config.yaml",
+        "model.zip",
+        "vecnormalize.pkl",
+        "agent.json",
+        "eval/evaluations.npz",
+        "best/model.zip",
+        "checkpoints/rl_model_256_steps.zip",
+        "checkpoints/rl_model_vecnormalize_256_steps.pkl",
+    ):
         assert (run / f).is_file(), f
     assert any((run / "logs").glob("events.out.tfevents*")) and (run / "logs" / "progress.csv").is_file()
     record = yaml.safe_load((run / "config.yaml").read_text())
@@ -248,20 +276,23 @@ def test_load_missing_and_corrupt_files(tmp_path):
         load_policy("ppo", None, path=d)
 
 
-@pytest.mark.parametrize("kw, match", [
-    ({"agent": "sac"}, "agent = 'sac'"),
-    ({"timesteps": -5}, "timesteps = -5"),
-    ({"timesteps": 0}, "timesteps = 0"),
-    ({"seed": -1}, "seed = -1"),
-    ({"n_envs": 0}, "n_envs = 0"),
-    ({"wind": "gale"}, "wind = 'gale'"),
-    ({"start": "anywhere"}, "start = 'anywhere'"),
-    ({"residual_scale": 0.0}, "residual_scale = 0.0"),
-    ({"agent": "ppo", "critic_warmup_steps": 64}, "critic_warmup_steps"),
-    ({"eval_freq": -1}, "eval_freq = -1"),
-    ({"vec_env": "ray"}, "vec_env = 'ray'"),
-    ({"torch_threads": 0}, "torch_threads = 0"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"agent": "sac"}, "agent = 'sac'"),
+        ({"timesteps": -5}, "timesteps = -5"),
+        ({"timesteps": 0}, "timesteps = 0"),
+        ({"seed": -1}, "seed = -1"),
+        ({"n_envs": 0}, "n_envs = 0"),
+        ({"wind": "gale"}, "wind = 'gale'"),
+        ({"start": "anywhere"}, "start = 'anywhere'"),
+        ({"residual_scale": 0.0}, "residual_scale = 0.0"),
+        ({"agent": "ppo", "critic_warmup_steps": 64}, "critic_warmup_steps"),
+        ({"eval_freq": -1}, "eval_freq = -1"),
+        ({"vec_env": "ray"}, "vec_env = 'ray'"),
+        ({"torch_threads": 0}, "torch_threads = 0"),
+    ],
+)
 def test_config_validation(kw, match):
     with pytest.raises(ValueError, match=match):
         TrainConfig(**kw)
@@ -292,10 +323,32 @@ def test_hyperparams_resolution_and_errors(tmp_path):
 def test_train_script_end_to_end(tmp_path, capsys):
     import train as train_script
 
-    rc = train_script.main(["--agent", "residual", "--prior", "unguided", "--timesteps", "64", "--n-envs", "1",
-                            "--hyperparams", "n_steps=64", "batch_size=64", "n_epochs=1",
-                            "--env-kwarg", "max_time=5", "--eval-freq", "0", "--checkpoint-freq", "0",
-                            "--no-progress-bar", "--no-tensorboard", "--out", str(tmp_path)])
+    rc = train_script.main(
+        [
+            "--agent",
+            "residual",
+            "--prior",
+            "unguided",
+            "--timesteps",
+            "64",
+            "--n-envs",
+            "1",
+            "--hyperparams",
+            "n_steps=64",
+            "batch_size=64",
+            "n_epochs=1",
+            "--env-kwarg",
+            "max_time=5",
+            "--eval-freq",
+            "0",
+            "--checkpoint-freq",
+            "0",
+            "--no-progress-bar",
+            "--no-tensorboard",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert rc == 0
     run = capsys.readouterr().out.strip().splitlines()[-1]
     assert json.loads((tmp_path / run.split("/")[-1] / "agent.json").read_text())["prior"] == "unguided"

@@ -82,7 +82,9 @@ def test_episode_to_touchdown_and_info():
     # a = (0, -0.5) -> delta = (0.5, 0.25): delta_s = 0.375, delta_a = -0.25
     assert info["control_effort"] == pytest.approx((0.375**2 + 0.25**2) * info["time"], rel=1e-9)
     w = RewardWeights()
-    expect = -w.control_effort * info["control_effort"] - info["miss_distance"] - w.touchdown_speed * info["touchdown_speed"]
+    expect = (
+        -w.control_effort * info["control_effort"] - info["miss_distance"] - w.touchdown_speed * info["touchdown_speed"]
+    )
     assert total == pytest.approx(expect, rel=1e-9)
     assert 40 < info["time"] < 80
 
@@ -90,7 +92,7 @@ def test_episode_to_touchdown_and_info():
 def test_truncation_at_time_limit():
     env = gym.make("TitanParafoil-v0", wind="none", max_time=5.0)
     env.reset(seed=0)
-    for k in range(200):
+    for _ in range(200):
         _, _, term, trunc, info = env.step(env.action_space.sample())
         if term or trunc:
             break
@@ -111,11 +113,19 @@ def test_actions_are_clipped_and_nan_raises():
         env.step(np.zeros(3))
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"wnd": "none"}, "unknown option"), ({"wind": "hurricane"}, "wind"), ({"r0_scale": -1.0}, "r0_scale"),
-    ({"start": "anywhere"}, "start"), ({"r0": [0, 0, -5]}, "r0"), ({"v0": [1, 2]}, "v0"),
-    ({"max_time": float("nan")}, "max_time"), ({"reward": {"miss": 1}}, "reward"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"wnd": "none"}, "unknown option"),
+        ({"wind": "hurricane"}, "wind"),
+        ({"r0_scale": -1.0}, "r0_scale"),
+        ({"start": "anywhere"}, "start"),
+        ({"r0": [0, 0, -5]}, "r0"),
+        ({"v0": [1, 2]}, "v0"),
+        ({"max_time": float("nan")}, "max_time"),
+        ({"reward": {"miss": 1}}, "reward"),
+    ],
+)
 def test_bad_options_raise_clear_errors(kwargs, match):
     with pytest.raises(ValueError, match=match):
         gym.make("TitanParafoil-v0", **kwargs)

@@ -13,19 +13,37 @@ import pandas as pd
 import pytest
 
 import agents
-from agents.evaluation import (DETERMINISTIC_COLUMNS, EvalConfig, bootstrap_ci, episode_seed,
-                               miss_statistics, paired_differences, read_results, run_evaluation, summarize)
+from agents.evaluation import (
+    DETERMINISTIC_COLUMNS,
+    EvalConfig,
+    bootstrap_ci,
+    episode_seed,
+    miss_statistics,
+    paired_differences,
+    read_results,
+    run_evaluation,
+    summarize,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import evaluate  # noqa: E402
 
-REPORT_FILES = ("report.md", "summary.json", "miss_box.png", "miss_cdf.png", "heatmap_homing.png",
-                "heatmap_unguided.png", "trajectories_r0_1_v0_1_seed_0.png", "trajectories_r0_0.8_v0_1_seed_0.png",
-                "trajectories_r0_1.2_v0_1_seed_0.png")
+REPORT_FILES = (
+    "report.md",
+    "summary.json",
+    "miss_box.png",
+    "miss_cdf.png",
+    "heatmap_homing.png",
+    "heatmap_unguided.png",
+    "trajectories_r0_1_v0_1_seed_0.png",
+    "trajectories_r0_0.8_v0_1_seed_0.png",
+    "trajectories_r0_1.2_v0_1_seed_0.png",
+)
 
 
 # -- statistics ------------------------------------------------------------------------------------
+
 
 def test_miss_statistics_by_hand():
     miss = [0.5, 2.0, 4.0, 8.0, 12.0, np.nan]
@@ -51,13 +69,28 @@ def test_bootstrap_ci_contains_mean_and_is_reproducible():
 
 
 def test_paired_differences_on_a_tiny_table():
-    rows = [("expert", 1.0, 1.0, 0, 1.0, 0), ("expert", 1.0, 1.0, 1, 2.0, 0), ("expert", 0.8, 1.0, 0, 3.0, 0),
-            ("homing", 1.0, 1.0, 0, 4.0, 0), ("homing", 1.0, 1.0, 1, 3.0, 0), ("homing", 0.8, 1.0, 0, np.nan, 1)]
+    rows = [
+        ("expert", 1.0, 1.0, 0, 1.0, 0),
+        ("expert", 1.0, 1.0, 1, 2.0, 0),
+        ("expert", 0.8, 1.0, 0, 3.0, 0),
+        ("homing", 1.0, 1.0, 0, 4.0, 0),
+        ("homing", 1.0, 1.0, 1, 3.0, 0),
+        ("homing", 0.8, 1.0, 0, np.nan, 1),
+    ]
     df = pd.DataFrame(rows, columns=["policy", "r0_scale", "v0_scale", "seed", "miss_distance", "failed"])
     d = paired_differences(df, "expert")
     assert sorted(d["difference"]) == [1.0, 3.0]  # the failed pair is left out
-    s = summarize(df.assign(touchdown_speed=1.0, control_effort=1.0, flight_time=1.0, upwind_heading_error=0.0,
-                            wall_time=0.1, planner_time=np.nan), n_samples=200)
+    s = summarize(
+        df.assign(
+            touchdown_speed=1.0,
+            control_effort=1.0,
+            flight_time=1.0,
+            upwind_heading_error=0.0,
+            wall_time=0.1,
+            planner_time=np.nan,
+        ),
+        n_samples=200,
+    )
     paired = s["paired_vs_expert"]["homing"]
     assert paired["n_pairs"] == 2 and paired["mean"] == 2.0 and paired["median"] == 2.0
     assert paired["mean_ci95"][0] >= 1.0 and paired["mean_ci95"][1] <= 3.0
@@ -71,12 +104,16 @@ def test_episode_seed_depends_on_cell_and_index_only():
 
 # -- validation ------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("argv, words", [
-    (["--policies", "homing,nosuch"], ["nosuch", "not registered"]),
-    (["--policies", "unguided", "--grid", "huge"], ["huge", "paper"]),
-    (["--policies", "unguided", "--wind", "storm"], ["storm", "titan"]),
-    (["--policies", "unguided", "--backend", "slurm"], ["slurm", "ray"]),
-])
+
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["--policies", "homing,nosuch"], ["nosuch", "not registered"]),
+        (["--policies", "unguided", "--grid", "huge"], ["huge", "paper"]),
+        (["--policies", "unguided", "--wind", "storm"], ["storm", "titan"]),
+        (["--policies", "unguided", "--backend", "slurm"], ["slurm", "ray"]),
+    ],
+)
 def test_cli_rejects_bad_values(argv, words, tmp_path):
     with pytest.raises(SystemExit) as exc:
         evaluate.main([*argv, "--out", str(tmp_path / "x")])
@@ -103,19 +140,44 @@ def test_config_validation():
 
 # -- end to end ------------------------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def cli_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("eval") / "run"
-    cmd = [sys.executable, str(ROOT / "evaluate.py"), "--policies", "homing,unguided", "--grid", "paper", "--wind",
-           "none", "--seeds", "1", "--workers", "2", "--out", str(out), "--no-progress"]
+    cmd = [
+        sys.executable,
+        str(ROOT / "evaluate.py"),
+        "--policies",
+        "homing,unguided",
+        "--grid",
+        "paper",
+        "--wind",
+        "none",
+        "--seeds",
+        "1",
+        "--workers",
+        "2",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     return out
 
 
 def _tiny(out, **kw) -> EvalConfig:
-    return EvalConfig(**{"policies": ("homing", "unguided"), "grid": "paper", "wind": "none", "seeds": 1,
-                         "workers": 1, "out": str(out), **kw})
+    return EvalConfig(
+        **{
+            "policies": ("homing", "unguided"),
+            "grid": "paper",
+            "wind": "none",
+            "seeds": 1,
+            "workers": 1,
+            "out": str(out),
+            **kw,
+        }
+    )
 
 
 def test_end_to_end_cli(cli_run):
@@ -158,7 +220,8 @@ def test_workers_1_equals_workers_2_and_resume(cli_run, tmp_path):
     rerun = []
     df3 = run_evaluation(_tiny(out), progress=lambda e: rerun.append(e) if "policy" in e else None, report=False)
     assert sorted((e["policy"], e["r0_scale"], e["v0_scale"]) for e in rerun) == sorted(
-        (r.policy, float(r.r0_scale), float(r.v0_scale)) for r in full.loc[[0, 5, 20]].itertuples())
+        (r.policy, float(r.r0_scale), float(r.v0_scale)) for r in full.loc[[0, 5, 20]].itertuples()
+    )
     pd.testing.assert_frame_equal(df3[cols], df1[cols])
 
     with pytest.raises(ValueError, match="different configuration"):

@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from guidance.discretize import discretize
 from guidance.paper import (
     PRINTED_M_MIN,
     PaperParams,
@@ -20,7 +21,6 @@ from guidance.paper import (
     sensitivity_cases,
     solve_case,
 )
-from guidance.discretize import discretize
 from guidance.scvx import SCvxSettings, SCvxSolver, SolveStatus, check_jacobians
 
 K_FAST = 15
@@ -56,8 +56,7 @@ def test_aoa_gradient_and_frames():
     assert prob.aoa_value(x0)[0] == pytest.approx(8.0 - 9.0)
     assert np.allclose(dcm_GB(np.array([[1.0, 0, 0, 0]]))[0], np.eye(3))
     # Identity in G (East-South-Down) is heading East in the project's NED convention.
-    assert np.allclose(q_G_to_NED(np.array([[1.0, 0, 0, 0]]))[0],
-                       [np.sqrt(0.5), 0, 0, np.sqrt(0.5)])
+    assert np.allclose(q_G_to_NED(np.array([[1.0, 0, 0, 0]]))[0], [np.sqrt(0.5), 0, 0, np.sqrt(0.5)])
 
 
 def test_printed_moment_bounds_are_infeasible():
@@ -74,8 +73,7 @@ def test_printed_moment_bounds_are_infeasible():
     # Inside SCvx the virtual control absorbs the contradiction: never a plan with nu ~ 0.
     res = SCvxSolver(PaperProblem(p), SCvxSettings(K=K_FAST, hold="zoh", max_iterations=3)).solve()
     assert res.status is not SolveStatus.CONVERGED
-    assert all(r.solver_status != "optimal" or r.virtual_control_norm > 1.0
-               for r in res.iterations)
+    assert all(r.solver_status != "optimal" or r.virtual_control_norm > 1.0 for r in res.iterations)
 
 
 def test_feasible_variant_converges_and_meets_error_bars_small_K():
@@ -117,8 +115,12 @@ def test_discretization_keeps_the_quaternion_norm_as_the_exact_flow_does():
     q_raw = raw.x_prop[:, 6:10] / np.linalg.norm(raw.x_prop[:, 6:10], axis=1, keepdims=True)
     assert np.allclose(d.x_prop[:, 6:10] / qn[:, None], q_raw, atol=1e-14)
     assert np.array_equal(np.delete(d.x_prop, np.s_[6:10], axis=1), np.delete(raw.x_prop, np.s_[6:10], axis=1))
-    model = (np.einsum("kij,kj->ki", d.A, X[:-1]) + np.einsum("kij,kj->ki", d.Bm, U[:-1])
-             + np.einsum("kij,kj->ki", d.Bp, U[1:]) + d.w)
+    model = (
+        np.einsum("kij,kj->ki", d.A, X[:-1])
+        + np.einsum("kij,kj->ki", d.Bm, U[:-1])
+        + np.einsum("kij,kj->ki", d.Bp, U[1:])
+        + d.w
+    )
     assert np.allclose(model, d.x_prop, atol=1e-10)
 
 
@@ -140,16 +142,24 @@ def test_cli_end_to_end(tmp_path):
     out = tmp_path / "run"
     main(["--out", str(out), "--K", str(K_FAST), "--no-sensitivity"])
     summary = json.loads((out / "summary.json").read_text())
-    for key in ("converged", "iterations", "virtual_control_norm", "final_position_error_m",
-                "final_velocity_error_mps", "max_constraint_violation", "solve_time_s",
-                "sensitivity"):
+    for key in (
+        "converged",
+        "iterations",
+        "virtual_control_norm",
+        "final_position_error_m",
+        "final_velocity_error_mps",
+        "max_constraint_violation",
+        "solve_time_s",
+        "sensitivity",
+    ):
         assert key in summary
     z = np.load(out / "solution.npz")
     assert z["t"].shape == (K_FAST,) and z["r_I"].shape == (K_FAST, 3)
     assert z["q"].shape == (K_FAST, 4) and z["F_I"].shape == (K_FAST, 3)
     assert (out / "fig09_quaternion.png").exists() and (out / "scvx_convergence.png").exists()
-    main(["--out", str(tmp_path / "cap"), "--K", str(K_FAST), "--no-sensitivity", "--no-plots",
-          "--max-iterations", "2"])
+    main(
+        ["--out", str(tmp_path / "cap"), "--K", str(K_FAST), "--no-sensitivity", "--no-plots", "--max-iterations", "2"]
+    )
     capped = json.loads((tmp_path / "cap" / "summary.json").read_text())
     assert capped["iterations"] == 2 and capped["settings"]["max_iterations"] == 2
     with pytest.raises(ValueError, match="max_iterations"):

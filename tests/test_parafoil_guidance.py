@@ -118,8 +118,9 @@ def test_rk4_substeps_follow_each_intervals_fastest_mode(planner, nominal_plan):
 
 
 def test_brake_margin_ramps_with_time_from_the_plans_start():
-    pr = ParafoilProblem(Model.build(), nominal_state(), settings=ParafoilGuidanceSettings(
-        brake_margin=0.2, brake_margin_ramp=10.0))
+    pr = ParafoilProblem(
+        Model.build(), nominal_state(), settings=ParafoilGuidanceSettings(brake_margin=0.2, brake_margin_ramp=10.0)
+    )
     assert np.all(pr.brake_margins(5, 40.0) == 0.0)  # a cold plan: untightened
     pr.tightened = True
     np.testing.assert_allclose(pr.brake_margins(5, 40.0)[:, 1], [0.0, 0.2, 0.2, 0.2, 0.2])

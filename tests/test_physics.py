@@ -1,6 +1,7 @@
 """Physics core against hand-computed values (MODEL_NOTES sections 2-3, paper eqs. 1-30)."""
 
 import ast
+import dataclasses
 import math
 import pathlib
 from dataclasses import replace
@@ -25,7 +26,8 @@ def glide_state(altitude=300.0, speed=5.0, sink=3.0, heading=0.0):
     return x
 
 
-def fly(model, x, u, seconds, dt=0.1, substeps=4, wind=np.zeros(3)):
+def fly(model, x, u, seconds, dt=0.1, substeps=4, wind=None):
+    wind = np.zeros(3) if wind is None else wind
     traj = [x.copy()]
     for _ in range(int(round(seconds / dt))):
         x, _, touched, finite = integrate(x, np.asarray(u, float), wind, model.p, dt, substeps)
@@ -37,6 +39,7 @@ def fly(model, x, u, seconds, dt=0.1, substeps=4, wind=np.zeros(3)):
 
 
 # ---------------------------------------------------------------- tables and hand formulas
+
 
 def test_table_coefficients_are_the_papers():
     a = AeroCoefficients()
@@ -96,8 +99,12 @@ def test_geometry_and_inertia_by_hand():
     # I_yy: canopy eq. 24 (c^2 + (V/cb)^2)/12 about y is unchanged by the rigging rotation,
     # payload cube m2 (2 s^2)/12, plus parallel-axis terms.
     tv2 = (g.volume / (1.02 * 3.07)) ** 2
-    iyy = (6.0 * (1.02**2 + tv2) / 12 + 6.0 * mp.r_canopy_B[2] ** 2
-           + 195.4 * 2 * 0.64 / 12 + 195.4 * mp.r_payload_B[2] ** 2)
+    iyy = (
+        6.0 * (1.02**2 + tv2) / 12
+        + 6.0 * mp.r_canopy_B[2] ** 2
+        + 195.4 * 2 * 0.64 / 12
+        + 195.4 * mp.r_payload_B[2] ** 2
+    )
     assert mp.inertia_B[1, 1] == pytest.approx(iyy, rel=1e-12)
     assert np.allclose(mp.inertia_B, mp.inertia_B.T)
     assert np.all(np.linalg.eigvalsh(mp.inertia_B) > 0)
@@ -192,6 +199,7 @@ def test_jacobians_match_finite_differences():
 
 # ---------------------------------------------------------------- steady flight
 
+
 @pytest.mark.parametrize("apparent_mass", [True, False])
 @pytest.mark.parametrize("brakes", [(0.0, 0.0), (0.5, 0.5), (1.0, 1.0)])
 def test_steady_glide_matches_force_balance(apparent_mass, brakes):
@@ -283,6 +291,7 @@ def test_quaternion_stays_unit():
 
 # ---------------------------------------------------------------- integration and frames
 
+
 def test_touchdown_converges_with_step_size():
     model = Model.build()
     x0 = glide_state(altitude=50.0, speed=9.0, sink=8.0)
@@ -328,11 +337,20 @@ def test_frames():
 
 # ---------------------------------------------------------------- bad inputs and layering
 
-@pytest.mark.parametrize("cls, field, value", [
-    (VehicleParams, "mass", -1.0), (VehicleParams, "canopy_mass", 500.0), (VehicleParams, "span", float("nan")),
-    (VehicleParams, "brake_time_constant", 0.0), (AtmosphereParams, "rho0", 0.0), (IntegratorParams, "dt", 5.0),
-    (AeroCoefficients, "CD_payload", -1.0), (VehicleParams, "apparent_mass", "yes"),
-])
+
+@pytest.mark.parametrize(
+    "cls, field, value",
+    [
+        (VehicleParams, "mass", -1.0),
+        (VehicleParams, "canopy_mass", 500.0),
+        (VehicleParams, "span", float("nan")),
+        (VehicleParams, "brake_time_constant", 0.0),
+        (AtmosphereParams, "rho0", 0.0),
+        (IntegratorParams, "dt", 5.0),
+        (AeroCoefficients, "CD_payload", -1.0),
+        (VehicleParams, "apparent_mass", "yes"),
+    ],
+)
 def test_invalid_parameters_name_the_field(cls, field, value):
     with pytest.raises(ValueError, match=field):
         cls(**{field: value})
@@ -340,7 +358,7 @@ def test_invalid_parameters_name_the_field(cls, field, value):
 
 def test_parameters_are_frozen():
     v = VehicleParams()
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         v.mass = 3.0
     assert replace(v, mass=150.0).mass == 150.0
 

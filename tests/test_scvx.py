@@ -112,10 +112,10 @@ def _augmented_expm(A, B, T, hold):
         return E[:n, :n], E[:n, n:], np.zeros((n, m))
     # FOH: u = u_k + (u_{k+1} - u_k) s / T; states [x, u, du/dt].
     M = np.zeros((n + 2 * m, n + 2 * m))
-    M[:n, :n], M[:n, n:n + m] = A * T, B * T
-    M[n:n + m, n + m:] = np.eye(m) * T
+    M[:n, :n], M[:n, n : n + m] = A * T, B * T
+    M[n : n + m, n + m :] = np.eye(m) * T
     E = scipy.linalg.expm(M)
-    G0, G1 = E[:n, n:n + m], E[:n, n + m:] / T  # x(T) = Phi x0 + G0 u_k + G1 (u_{k+1}-u_k)
+    G0, G1 = E[:n, n : n + m], E[:n, n + m :] / T  # x(T) = Phi x0 + G0 u_k + G1 (u_{k+1}-u_k)
     return E[:n, :n], G0 - G1, G1
 
 
@@ -132,8 +132,11 @@ def test_discretization_matches_expm_for_lti(hold):
     assert np.allclose(d.Bp, Bp, atol=1e-9)
     # The affine term vanishes for a linear system; the model reproduces the propagation.
     assert np.allclose(d.w, 0.0, atol=1e-10)
-    pred = (np.einsum("kij,kj->ki", d.A, X[:-1]) + np.einsum("kij,kj->ki", d.Bm, U[:-1])
-            + np.einsum("kij,kj->ki", d.Bp, U[1:]))
+    pred = (
+        np.einsum("kij,kj->ki", d.A, X[:-1])
+        + np.einsum("kij,kj->ki", d.Bm, U[:-1])
+        + np.einsum("kij,kj->ki", d.Bp, U[1:])
+    )
     assert np.allclose(pred, d.x_prop, atol=1e-12)
 
 
@@ -203,8 +206,7 @@ def test_linear_problem_reaches_the_analytic_optimum(build):
 def test_nonlinear_pendulum_converges_to_dynamically_feasible_plan(trust_region):
     p = Pendulum(t_f=3.0)
     p.x0 = np.array([1.0, 0.0])
-    res = SCvxSolver(p, SCvxSettings(K=15, trust_region=trust_region,
-                                     max_iterations=15)).solve()
+    res = SCvxSolver(p, SCvxSettings(K=15, trust_region=trust_region, max_iterations=15)).solve()
     assert res.converged, res.message
     Xp = propagate(p.dynamics, p.x0, res.U, res.sigma)
     assert np.allclose(Xp[-1], 0.0, atol=1e-5)
@@ -217,7 +219,7 @@ def test_free_final_time_minimum_time_double_integrator():
     p = FreeTimeDI()
     res = SCvxSolver(p, SCvxSettings(K=21, max_iterations=20, w_delta=1.0)).solve()
     assert res.converged, res.message
-    assert abs(res.sigma - 480 ** 0.2) < 0.03 * 480 ** 0.2
+    assert abs(res.sigma - 480**0.2) < 0.03 * 480**0.2
     Xp = propagate(p.dynamics, p.x0, res.U, res.sigma)
     assert np.allclose(Xp[-1], 0.0, atol=1e-3)
 
@@ -238,11 +240,23 @@ def test_bad_initial_guess_shape_is_rejected():
         SCvxSolver(p, SCvxSettings(K=10)).solve((np.zeros((9, 2)), np.zeros((10, 1)), 1.0))
 
 
-@pytest.mark.parametrize("field,value", [
-    ("K", 2), ("w_v", 0.0), ("w_delta", -1.0), ("nu_tol", 0.0), ("max_iterations", 0),
-    ("hold", "cubic"), ("trust_region", "box"), ("build", "jit"), ("eta0", 1e9),
-    ("rho2", 0.1), ("K", 10.5), ("solver_tol", 1.0),
-])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("K", 2),
+        ("w_v", 0.0),
+        ("w_delta", -1.0),
+        ("nu_tol", 0.0),
+        ("max_iterations", 0),
+        ("hold", "cubic"),
+        ("trust_region", "box"),
+        ("build", "jit"),
+        ("eta0", 1e9),
+        ("rho2", 0.1),
+        ("K", 10.5),
+        ("solver_tol", 1.0),
+    ],
+)
 def test_settings_validation_names_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         SCvxSettings(**{field: value})
@@ -250,5 +264,4 @@ def test_settings_validation_names_the_field(field, value):
 
 def test_settings_defaults_are_table_3():
     s = SCvxSettings()
-    assert (s.K, s.w_v, s.w_delta, s.nu_tol, s.delta_tol, s.max_iterations) == \
-        (70, 1e5, 1e-3, 1e-9, 1e-3, 10)
+    assert (s.K, s.w_v, s.w_delta, s.nu_tol, s.delta_tol, s.max_iterations) == (70, 1e5, 1e-3, 1e-9, 1e-3, 10)

@@ -26,6 +26,7 @@ def test_shipped_model_loads_and_acts(name):
 def test_candidate_residual_loads_from_its_folder(name):
     """models/candidates/<name> (not shipped, docs/agents.md) loads by path and acts."""
     from pathlib import Path
+
     path = Path(__file__).resolve().parents[1] / "models" / "candidates" / name
     env = gym.make("TitanParafoil-v0", wind="none")
     policy = load_policy("residual", env, path=str(path))
@@ -38,8 +39,13 @@ def test_candidate_residual_loads_from_its_folder(name):
 def test_training_curve_from_saved_logs(tmp_path):
     (tmp_path / "logs").mkdir()
     (tmp_path / "eval").mkdir()
-    pd.DataFrame({"time/total_timesteps": [2048, 4096], "rollout/miss_distance": [10.0, 8.0],
-                  "rollout/ep_rew_mean": [-12.0, -10.0]}).to_csv(tmp_path / "logs" / "progress.csv", index=False)
+    pd.DataFrame(
+        {
+            "time/total_timesteps": [2048, 4096],
+            "rollout/miss_distance": [10.0, 8.0],
+            "rollout/ep_rew_mean": [-12.0, -10.0],
+        }
+    ).to_csv(tmp_path / "logs" / "progress.csv", index=False)
     np.savez(tmp_path / "eval" / "evaluations.npz", timesteps=np.array([4096]), results=np.array([[-9.0, -8.0]]))
     out = plot_training(tmp_path)
     assert out.exists() and out.stat().st_size > 1000

@@ -6,11 +6,11 @@ Importing this package registers ``TitanParafoil-v0`` with Gymnasium. The physic
 
 from gymnasium.envs.registration import register, registry
 
+from . import scenarios
 from .core.dynamics import Model
 from .core.params import AeroCoefficients, AtmosphereParams, IntegratorParams, VehicleParams
 from .core.wind import ConstantWind, NoWind, ShearWind, TitanWind, TitanWindParams, WindModel, make_wind
 from .env import EnvConfig, NumericalError, RandomStart, RewardWeights, TitanParafoilEnv
-from . import scenarios
 
 ENV_ID = "TitanParafoil-v0"
 
@@ -18,7 +18,23 @@ if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="titan_env.env:TitanParafoilEnv")
 
 __all__ = [
-    "ENV_ID", "AeroCoefficients", "AtmosphereParams", "ConstantWind", "EnvConfig", "IntegratorParams", "Model",
-    "NoWind", "NumericalError", "RandomStart", "RewardWeights", "ShearWind", "TitanParafoilEnv", "TitanWind",
-    "TitanWindParams", "VehicleParams", "WindModel", "make_wind", "scenarios",
+    "ENV_ID",
+    "AeroCoefficients",
+    "AtmosphereParams",
+    "ConstantWind",
+    "EnvConfig",
+    "IntegratorParams",
+    "Model",
+    "NoWind",
+    "NumericalError",
+    "RandomStart",
+    "RewardWeights",
+    "ShearWind",
+    "TitanParafoilEnv",
+    "TitanWind",
+    "TitanWindParams",
+    "VehicleParams",
+    "WindModel",
+    "make_wind",
+    "scenarios",
 ]

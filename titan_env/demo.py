@@ -47,8 +47,10 @@ def main(argv=None) -> None:
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     plt.imsave(out / "trajectory.png", frame)
-    print(f"{args.policy}: miss {info.get('miss_distance', float('nan')):.2f} m after {info['time']:.1f} s; "
-          f"plot in {out / 'trajectory.png'}")
+    print(
+        f"{args.policy}: miss {info.get('miss_distance', float('nan')):.2f} m after {info['time']:.1f} s; "
+        f"plot in {out / 'trajectory.png'}"
+    )
 
 
 if __name__ == "__main__":

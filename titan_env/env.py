@@ -12,8 +12,10 @@ import numpy as np
 from gymnasium import spaces
 
 from .core.dynamics import Model, control_step
-from .core.frames import quat_from_euler
-from .core.params import AeroCoefficients, AtmosphereParams, IntegratorParams, VehicleParams, _check
+from .core.frames import enu_to_ned, ned_to_enu, quat_from_euler
+from .core.layout import OBS_BASE_DIM, OBS_BRAKES, OBS_WIND, OBS_WIND_DIM, R_N, V_N, state_to_obs
+from .core.params import AeroCoefficients, AtmosphereParams, IntegratorParams, VehicleParams
+from .core.validation import check_range
 from .core.wind import WindModel, make_wind
 from .scenarios import NOMINAL_R0_ENU, NOMINAL_V0_ENU
 
@@ -39,7 +41,7 @@ class RewardWeights:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            _check(self, f.name, 0.0, 1e6)
+            check_range(self, f.name, 0.0, 1e6)
 
 
 @dataclass(frozen=True)
@@ -56,9 +58,9 @@ class RandomStart:
     azimuth: float = math.radians(15.0)
 
     def __post_init__(self) -> None:
-        _check(self, "scale_low", 0.1, 10.0)
-        _check(self, "scale_high", self.scale_low, 10.0)
-        _check(self, "azimuth", 0.0, math.pi)
+        check_range(self, "scale_low", 0.1, 10.0)
+        check_range(self, "scale_high", self.scale_low, 10.0)
+        check_range(self, "azimuth", 0.0, math.pi)
 
 
 def _vec3_or_none(value, name):
@@ -91,16 +93,21 @@ class EnvConfig:
     wind_estimate_noise: float | None = None
 
     def __post_init__(self) -> None:
-        _check(self, "r0_scale", 0.0, 100.0, lo_open=True)
-        _check(self, "v0_scale", 0.0, 100.0, lo_open=True)
-        _check(self, "max_time", 0.0, 1e5, lo_open=True)
+        check_range(self, "r0_scale", 0.0, 100.0, lo_open=True)
+        check_range(self, "v0_scale", 0.0, 100.0, lo_open=True)
+        check_range(self, "max_time", 0.0, 1e5, lo_open=True)
         if self.start not in START_MODES:
             raise ValueError(f"start = {self.start!r} is unknown; allowed: {START_MODES}")
         if self.wind_estimate_noise is not None:
-            _check(self, "wind_estimate_noise", 0.0, 100.0)
-        for name, cls in (("random_start", RandomStart), ("vehicle", VehicleParams), ("aero", AeroCoefficients),
-                          ("atmosphere", AtmosphereParams), ("integrator", IntegratorParams),
-                          ("reward", RewardWeights)):
+            check_range(self, "wind_estimate_noise", 0.0, 100.0)
+        for name, cls in (
+            ("random_start", RandomStart),
+            ("vehicle", VehicleParams),
+            ("aero", AeroCoefficients),
+            ("atmosphere", AtmosphereParams),
+            ("integrator", IntegratorParams),
+            ("reward", RewardWeights),
+        ):
             if not isinstance(getattr(self, name), cls):
                 raise ValueError(f"{name} = {getattr(self, name)!r}; allowed: a {cls.__name__}")
         object.__setattr__(self, "r0", _vec3_or_none(self.r0, "r0"))
@@ -111,16 +118,12 @@ class EnvConfig:
         make_wind(self.wind)  # validates the name or the object
 
     @classmethod
-    def from_kwargs(cls, base: "EnvConfig | None" = None, **kwargs) -> "EnvConfig":
+    def from_kwargs(cls, base: EnvConfig | None = None, **kwargs) -> EnvConfig:
         allowed = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(kwargs) - allowed)
         if unknown:
             raise ValueError(f"unknown option(s) {unknown}; allowed: {sorted(allowed)}")
         return dataclasses.replace(base, **kwargs) if base is not None else cls(**kwargs)
-
-
-OBS_BASE = 15
-OBS_WIND = 2
 
 
 class TitanParafoilEnv(gym.Env):
@@ -206,12 +209,13 @@ class TitanParafoilEnv(gym.Env):
         self.render_mode = render_mode
         self.config = EnvConfig.from_kwargs(None, **kwargs)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-        n = OBS_BASE + (OBS_WIND if self.config.wind_estimate_noise is not None else 0)
+        n = OBS_BASE_DIM + (OBS_WIND_DIM if self.config.wind_estimate_noise is not None else 0)
         # Finite physical bounds, far beyond anything a flight reaches.
-        high = np.array([1e5] * 3 + [1e3] * 3 + [1.0] * 4 + [1e3] * 3 + [1.0] * 2 + [1e3] * (n - OBS_BASE),
-                        dtype=np.float32)
+        high = np.array(
+            [1e5] * 3 + [1e3] * 3 + [1.0] * 4 + [1e3] * 3 + [1.0] * 2 + [1e3] * (n - OBS_BASE_DIM), dtype=np.float32
+        )
         low = -high
-        low[13:15], high[13:15] = 0.0, 1.0
+        low[OBS_BRAKES], high[OBS_BRAKES] = 0.0, 1.0
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self._model_cache: dict = {}
         self._episode = self.config
@@ -243,8 +247,10 @@ class TitanParafoilEnv(gym.Env):
                 raise ValueError(f"options = {options!r}; allowed: None or a dict of EnvConfig fields")
             cfg = EnvConfig.from_kwargs(self.config, **options)
             if (cfg.wind_estimate_noise is None) != (self.config.wind_estimate_noise is None):
-                raise ValueError("options['wind_estimate_noise'] cannot switch the wind estimate on or off per "
-                                 "episode (it changes the observation space); set it in gym.make")
+                raise ValueError(
+                    "options['wind_estimate_noise'] cannot switch the wind estimate on or off per "
+                    "episode (it changes the observation space); set it in gym.make"
+                )
         self._episode = cfg
         self._bind(cfg)
         rng = self.np_random
@@ -263,8 +269,8 @@ class TitanParafoilEnv(gym.Env):
         self._wind.reset(np.random.default_rng(int(wind_seed)))
         self._noise_rng = np.random.default_rng(int(noise_seed))
         x = np.zeros(15)
-        x[0:3] = (r0[1], r0[0], -r0[2])  # ENU -> NED
-        x[3:6] = (v0[1], v0[0], -v0[2])
+        x[R_N] = enu_to_ned(r0)
+        x[V_N] = enu_to_ned(v0)
         x[6:10] = quat_from_euler(0.0, 0.0, math.atan2(v0[0], v0[1]))  # level, heading along v0
         self._x = x
         self._t = 0.0
@@ -285,16 +291,17 @@ class TitanParafoilEnv(gym.Env):
             raise ValueError(f"action = {action!r} contains NaN or inf; allowed: finite values in [-1, 1]")
         x = self._x
         obs = np.empty(self.observation_space.shape, dtype=np.float32)
-        x_new, elapsed, touched, finite, effort = control_step(x, a, self._cur_wind, self._p, self._dt,
-                                                               self._nsub, obs)
+        x_new, elapsed, touched, finite, effort = control_step(x, a, self._cur_wind, self._p, self._dt, self._nsub, obs)
         if not finite:
-            raise NumericalError(f"non-finite state at t = {self._t + elapsed:.3f} s after action {a.tolist()} "
-                                 f"from state {x.tolist()} with wind {self._cur_wind.tolist()}")
+            raise NumericalError(
+                f"non-finite state at t = {self._t + elapsed:.3f} s after action {a.tolist()} "
+                f"from state {x.tolist()} with wind {self._cur_wind.tolist()}"
+            )
         self._x = x_new
         self._t += elapsed
         self._effort += effort
         reward = -self._w.control_effort * effort
-        r_enu = np.array((x_new[1], x_new[0], -x_new[2]))
+        r_enu = ned_to_enu(x_new[R_N])
         if not touched:
             self._cur_wind = self._wind.velocity(self._t, r_enu)
         info = self._info(r_enu)
@@ -305,7 +312,7 @@ class TitanParafoilEnv(gym.Env):
             reward -= self._w.miss * miss + self._w.touchdown_speed * speed
             info.update(self._touchdown_info(miss, speed))
         if self._episode.wind_estimate_noise is not None:
-            obs[15:17] = self._wind_estimate()
+            obs[OBS_WIND] = self._wind_estimate()
         truncated = (not touched) and self._t >= self._episode.max_time - 1e-9
         if self.render_mode is not None:
             self._history.append((self._t, x_new.copy()))
@@ -316,20 +323,18 @@ class TitanParafoilEnv(gym.Env):
     # -- helpers ---------------------------------------------------------------------------------
 
     def _obs(self) -> np.ndarray:
-        x = self._x
-        base = (x[1], x[0], -x[2], x[4], x[3], -x[5], x[6], x[7], x[8], x[9], x[10], x[11], x[12], x[13], x[14])
+        base = state_to_obs(self._x)
         if self._episode.wind_estimate_noise is None:
-            return np.array(base, dtype=np.float32)
-        return np.array(base + tuple(self._wind_estimate()), dtype=np.float32)
+            return base.astype(np.float32)
+        return np.concatenate([base, self._wind_estimate()]).astype(np.float32)
 
     def _wind_estimate(self) -> np.ndarray:
         return self._cur_wind[:2] + self._episode.wind_estimate_noise * self._noise_rng.standard_normal(2)
 
     def _info(self, r_enu: np.ndarray | None = None) -> dict:
-        x = self._x
         if r_enu is None:
-            r_enu = np.array((x[1], x[0], -x[2]))
-        return {"position_enu": r_enu, "velocity_enu": np.array((x[4], x[3], -x[5])), "time": self._t}
+            r_enu = ned_to_enu(self._x[R_N])
+        return {"position_enu": r_enu, "velocity_enu": ned_to_enu(self._x[V_N]), "time": self._t}
 
     def _touchdown_info(self, miss: float, speed: float) -> dict:
         x = self._x
@@ -341,8 +346,13 @@ class TitanParafoilEnv(gym.Env):
             err = abs((track - upwind + math.pi) % (2 * math.pi) - math.pi)
         else:
             err = float("nan")
-        return {"miss_distance": miss, "touchdown_speed": speed, "control_effort": self._effort,
-                "wind_enu": np.array(w), "upwind_heading_error": err}
+        return {
+            "miss_distance": miss,
+            "touchdown_speed": speed,
+            "control_effort": self._effort,
+            "wind_enu": np.array(w),
+            "upwind_heading_error": err,
+        }
 
     @property
     def state(self) -> np.ndarray:

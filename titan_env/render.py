@@ -6,7 +6,8 @@ import logging
 
 import numpy as np
 
-from .core.frames import quat_to_dcm
+from .core.frames import ned_to_enu, quat_to_dcm
+from .core.layout import R_N, Q
 
 
 class TrajectoryRenderer:
@@ -31,7 +32,8 @@ class TrajectoryRenderer:
             if matplotlib.get_backend().lower() == "agg":
                 logging.getLogger(__name__).warning(
                     "render_mode='human' with the non-interactive Agg backend: nothing will be shown; "
-                    "use render_mode='rgb_array' on a machine without a display")
+                    "use render_mode='rgb_array' on a machine without a display"
+                )
             plt.ion()
             self.fig = plt.figure(figsize=size, dpi=dpi)
         self.mode = mode
@@ -41,17 +43,17 @@ class TrajectoryRenderer:
     def draw(self, history):
         t = np.array([h[0] for h in history])
         X = np.array([h[1] for h in history])
-        r = np.column_stack([X[:, 1], X[:, 0], -X[:, 2]])  # NED -> ENU
+        r = ned_to_enu(X[:, R_N])
         ax, ax2 = self.ax3, self.ax2
         ax.cla()
         ax2.cla()
         ax.plot(r[:, 0], r[:, 1], r[:, 2], "b-", lw=1.2)
         ax.scatter([0], [0], [0], c="r", marker="x", s=40)
-        C_NB = quat_to_dcm(X[-1, 6:10])
+        C_NB = quat_to_dcm(X[-1, Q])
         scale = max(5.0, 0.08 * float(np.ptp(r, axis=0).max()))
         for k, colour in enumerate("rgb"):  # body x (forward), y (right), z (down) in ENU
             d = C_NB[:, k]
-            d_enu = np.array([d[1], d[0], -d[2]]) * scale
+            d_enu = ned_to_enu(d) * scale
             ax.quiver(*r[-1], *d_enu, color=colour)
         ax.set_xlabel("East [m]")
         ax.set_ylabel("North [m]")

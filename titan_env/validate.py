@@ -15,8 +15,8 @@ import math
 import numpy as np
 
 from .core.dynamics import Model, aero_loads, simulate
-from .core.mass import Geometry, lissaman_brown
 from .core.frames import quat_from_euler, quat_to_euler
+from .core.mass import Geometry, lissaman_brown
 from .core.params import VehicleParams
 
 
@@ -42,9 +42,17 @@ def steady_glide(model: Model, brakes) -> dict:
     horizontal = math.hypot(x[3], x[4])
     yaw = np.unwrap([quat_to_euler(q)[2] for q in X[-101:, 6:10]])
     rate = (yaw[-1] - yaw[0]) / (T[-1] - T[-101])
-    return {"airspeed": float(np.linalg.norm(x[3:6])), "airspeed_hand": V_hand, "sink": float(x[5]),
-            "glide_ratio": horizontal / x[5], "glide_ratio_hand": CL / CD, "alpha_deg": math.degrees(alpha),
-            "altitude": -x[2], "turn_rate": rate, "turn_radius": horizontal / abs(rate) if abs(rate) > 1e-6 else math.inf}
+    return {
+        "airspeed": float(np.linalg.norm(x[3:6])),
+        "airspeed_hand": V_hand,
+        "sink": float(x[5]),
+        "glide_ratio": horizontal / x[5],
+        "glide_ratio_hand": CL / CD,
+        "alpha_deg": math.degrees(alpha),
+        "altitude": -x[2],
+        "turn_rate": rate,
+        "turn_radius": horizontal / abs(rate) if abs(rate) > 1e-6 else math.inf,
+    }
 
 
 def main(argv=None) -> None:
@@ -53,12 +61,19 @@ def main(argv=None) -> None:
     g = Geometry.from_vehicle(v)
     mp = Model.build(v).mass_properties
     Mf, If = lissaman_brown(v, 5.43)
-    print(f"geometry: anhedral {g.anhedral:.3f} rad, inflated span {g.inflated_span:.3f} m, arc height "
-          f"{g.arc_height:.3f} m, canopy volume {g.volume:.4f} m^3; centre of mass "
-          f"{mp.r_payload_B[2]:.4f} m above the payload")
-    print(f"apparent mass at the surface (rho 5.43): A {Mf[0]:.3f}, B {Mf[1]:.3f}, C {Mf[2]:.3f} kg; "
-          f"I_A {If[0]:.3f}, I_B {If[1]:.3f}, I_C {If[2]:.3f} kg m^2")
-    print("brakes (l, r)  apparent mass  altitude   alpha   airspeed (hand)   sink   glide ratio (hand)   turn rate  radius")
+    print(
+        f"geometry: anhedral {g.anhedral:.3f} rad, inflated span {g.inflated_span:.3f} m, arc height "
+        f"{g.arc_height:.3f} m, canopy volume {g.volume:.4f} m^3; centre of mass "
+        f"{mp.r_payload_B[2]:.4f} m above the payload"
+    )
+    print(
+        f"apparent mass at the surface (rho 5.43): A {Mf[0]:.3f}, B {Mf[1]:.3f}, C {Mf[2]:.3f} kg; "
+        f"I_A {If[0]:.3f}, I_B {If[1]:.3f}, I_C {If[2]:.3f} kg m^2"
+    )
+    print(
+        "brakes (l, r)  apparent mass  altitude   alpha   airspeed (hand)   sink   glide ratio (hand)   "
+        "turn rate  radius"
+    )
     for am in (True, False):
         model = Model.build(VehicleParams(apparent_mass=am))
         for brakes in ((0.0, 0.0), (0.5, 0.5), (1.0, 1.0), (0.0, 1.0), (0.0, 0.5)):
@@ -66,10 +81,12 @@ def main(argv=None) -> None:
             turning = brakes[0] != brakes[1]  # banked: the wings-level force balance does not apply
             vh = "   -  " if turning else f"{g['airspeed_hand']:.3f}"
             grh = "  -  " if turning else f"{g['glide_ratio_hand']:.3f}"
-            print(f"({brakes[0]:.1f}, {brakes[1]:.1f})     {'on ' if am else 'off'}           "
-                  f"{g['altitude']:6.1f} m  {g['alpha_deg']:5.1f} deg  {g['airspeed']:.3f} ({vh}) m/s  "
-                  f"{g['sink']:.3f} m/s  {g['glide_ratio']:.3f} ({grh})        "
-                  f"{g['turn_rate']:+.4f} rad/s  {g['turn_radius']:.1f} m")
+            print(
+                f"({brakes[0]:.1f}, {brakes[1]:.1f})     {'on ' if am else 'off'}           "
+                f"{g['altitude']:6.1f} m  {g['alpha_deg']:5.1f} deg  {g['airspeed']:.3f} ({vh}) m/s  "
+                f"{g['sink']:.3f} m/s  {g['glide_ratio']:.3f} ({grh})        "
+                f"{g['turn_rate']:+.4f} rad/s  {g['turn_radius']:.1f} m"
+            )
 
 
 if __name__ == "__main__":

@@ -25,7 +25,6 @@ held constant over a call (the environment updates it every control step).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -66,8 +65,12 @@ class Model:
     p: np.ndarray
 
     @classmethod
-    def build(cls, vehicle: VehicleParams | None = None, aero: AeroCoefficients | None = None,
-              atmosphere: AtmosphereParams | None = None) -> "Model":
+    def build(
+        cls,
+        vehicle: VehicleParams | None = None,
+        aero: AeroCoefficients | None = None,
+        atmosphere: AtmosphereParams | None = None,
+    ) -> Model:
         vehicle = vehicle or VehicleParams()
         aero = aero or AeroCoefficients()
         atmosphere = atmosphere or AtmosphereParams()
@@ -85,23 +88,38 @@ class Model:
         p[P_SINMU] = math.sin(vehicle.rigging_angle)
         p[P_TAU] = vehicle.brake_time_constant
         p[P_AM] = 1.0 if vehicle.apparent_mass else 0.0
-        names = ["CL0", "CL_alpha", "CL_ds", "CD0", "CD_alpha2", "CD_ds", "CS_beta", "Cl_beta", "Cl_da",
-                 "Cl_p", "Cl_r", "Cm0", "Cm_alpha", "Cm_q", "Cn_beta", "Cn_da", "Cn_p", "Cn_r"]
-        p[P_AERO:P_AERO + 18] = [getattr(aero, n) for n in names]
-        p[P_R1:P_R1 + 3] = mp.r_canopy_B
-        p[P_R2:P_R2 + 3] = mp.r_payload_B
-        p[P_I0:P_I0 + 9] = mp.inertia_B.ravel()
-        p[P_IGAS:P_IGAS + 9] = mp.inertia_gas_B.ravel()
-        p[P_MF:P_MF + 9] = mp.apparent_mass_B.ravel()
-        p[P_IF:P_IF + 9] = mp.apparent_inertia_B.ravel()
+        names = [
+            "CL0",
+            "CL_alpha",
+            "CL_ds",
+            "CD0",
+            "CD_alpha2",
+            "CD_ds",
+            "CS_beta",
+            "Cl_beta",
+            "Cl_da",
+            "Cl_p",
+            "Cl_r",
+            "Cm0",
+            "Cm_alpha",
+            "Cm_q",
+            "Cn_beta",
+            "Cn_da",
+            "Cn_p",
+            "Cn_r",
+        ]
+        p[P_AERO : P_AERO + 18] = [getattr(aero, n) for n in names]
+        p[P_R1 : P_R1 + 3] = mp.r_canopy_B
+        p[P_R2 : P_R2 + 3] = mp.r_payload_B
+        p[P_I0 : P_I0 + 9] = mp.inertia_B.ravel()
+        p[P_IGAS : P_IGAS + 9] = mp.inertia_gas_B.ravel()
+        p[P_MF : P_MF + 9] = mp.apparent_mass_B.ravel()
+        p[P_IF : P_IF + 9] = mp.apparent_inertia_B.ravel()
         G0, G1 = generalized_mass(vehicle.mass, mp, vehicle.apparent_mass)
-        p[P_G0:P_G0 + 36] = G0.ravel()
-        p[P_G1:P_G1 + 36] = G1.ravel()
+        p[P_G0 : P_G0 + 36] = G0.ravel()
+        p[P_G1 : P_G1 + 36] = G1.ravel()
         p.setflags(write=False)
         return cls(vehicle, aero, atmosphere, mp, p)
-
-    def with_apparent_mass(self, on: bool) -> "Model":
-        return Model.build(dataclasses.replace(self.vehicle, apparent_mass=on), self.aero, self.atmosphere)
 
 
 def generalized_mass(mass: float, mp: MassProperties, apparent_mass: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -133,6 +151,7 @@ def generalized_mass(mass: float, mp: MassProperties, apparent_mass: bool) -> tu
 # Compiled core
 # --------------------------------------------------------------------------------------------
 
+
 @nb.njit(cache=True, inline="always")
 def _cross(ax, ay, az, bx, by, bz):
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
@@ -141,9 +160,11 @@ def _cross(ax, ay, az, bx, by, bz):
 @nb.njit(cache=True, inline="always")
 def _mat3(p, k, x, y, z):
     """(p[k:k+9] as a 3x3 row-major matrix) @ (x, y, z)."""
-    return (p[k] * x + p[k + 1] * y + p[k + 2] * z,
-            p[k + 3] * x + p[k + 4] * y + p[k + 5] * z,
-            p[k + 6] * x + p[k + 7] * y + p[k + 8] * z)
+    return (
+        p[k] * x + p[k + 1] * y + p[k + 2] * z,
+        p[k + 3] * x + p[k + 4] * y + p[k + 5] * z,
+        p[k + 6] * x + p[k + 7] * y + p[k + 8] * z,
+    )
 
 
 @nb.njit(cache=True, inline="always")
@@ -153,9 +174,17 @@ def _dcm(x):
     q0, q1, q2, q3 = x[6], x[7], x[8], x[9]
     qn = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
     q0, q1, q2, q3 = q0 / qn, q1 / qn, q2 / qn, q3 / qn
-    return (q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3, 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2),
-            2 * (q1 * q2 + q0 * q3), q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3, 2 * (q2 * q3 - q0 * q1),
-            2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
+    return (
+        q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3,
+        2 * (q1 * q2 - q0 * q3),
+        2 * (q1 * q3 + q0 * q2),
+        2 * (q1 * q2 + q0 * q3),
+        q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3,
+        2 * (q2 * q3 - q0 * q1),
+        2 * (q1 * q3 - q0 * q2),
+        2 * (q2 * q3 + q0 * q1),
+        q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3,
+    )
 
 
 @nb.njit(cache=True)
@@ -257,9 +286,17 @@ def _aero(x, w, p):
 
     m1x, m1y, m1z = _cross(r1x, r1y, r1z, f1x, f1y, f1z)  # eq. 22
     m2x, m2y, m2z = _cross(r2x, r2y, r2z, f2x, f2y, f2z)  # eq. 23
-    return (f1x + f2x, f1y + f2y, f1z + f2z,  # eq. 17
-            m1x + max_ + m2x, m1y + may + m2y, m1z + maz + m2z,  # eq. 8
-            alpha, beta, V)
+    return (
+        f1x + f2x,
+        f1y + f2y,
+        f1z + f2z,  # eq. 17
+        m1x + max_ + m2x,
+        m1y + may + m2y,
+        m1z + maz + m2z,  # eq. 8
+        alpha,
+        beta,
+        V,
+    )
 
 
 @nb.njit(cache=True)
@@ -471,6 +508,7 @@ def control_step(x, a, w_enu, p, dt, substeps, obs):
     w[0], w[1], w[2] = w_enu[1], w_enu[0], -w_enu[2]
     xn, elapsed, touched, finite = integrate(x, u, w, p, dt, substeps)
     ds, da = 0.5 * (u[0] + u[1]), u[1] - u[0]
+    # the observation layout of titan_env.core.layout (ENU position and velocity), inlined for numba
     obs[0], obs[1], obs[2] = xn[1], xn[0], -xn[2]
     obs[3], obs[4], obs[5] = xn[4], xn[3], -xn[5]
     for i in range(6, 15):
@@ -542,5 +580,5 @@ def simulate(x0, u, w, p, dt, substeps, max_steps):
         X[k + 1] = x
         T[k + 1] = t
         if touched or not finite:
-            return T[:k + 2], X[:k + 2], touched
+            return T[: k + 2], X[: k + 2], touched
     return T, X, False

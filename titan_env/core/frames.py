@@ -36,11 +36,13 @@ def ned_to_enu(v_ned: np.ndarray) -> np.ndarray:
 def quat_to_dcm(q: np.ndarray) -> np.ndarray:
     """C_NB (3, 3) from a scalar-first unit quaternion q (4,): v_N = C_NB @ v_B."""
     q0, q1, q2, q3 = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([
-        [q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3, 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2)],
-        [2 * (q1 * q2 + q0 * q3), q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3, 2 * (q2 * q3 - q0 * q1)],
-        [2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3],
-    ])
+    return np.array(
+        [
+            [q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3, 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2)],
+            [2 * (q1 * q2 + q0 * q3), q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3, 2 * (q2 * q3 - q0 * q1)],
+            [2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3],
+        ]
+    )
 
 
 def quat_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -48,12 +50,14 @@ def quat_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
     cr, sr = np.cos(roll / 2), np.sin(roll / 2)
     cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
     cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
-    return np.array([
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    ])
+    return np.array(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ]
+    )
 
 
 def quat_to_euler(q: np.ndarray) -> np.ndarray:
@@ -68,19 +72,16 @@ def quat_to_euler(q: np.ndarray) -> np.ndarray:
 def omega_matrix(omega_B: np.ndarray) -> np.ndarray:
     """Omega(omega_B) (4, 4) of the paper's eq. 6."""
     wx, wy, wz = omega_B
-    return np.array([
-        [0.0, -wx, -wy, -wz],
-        [wx, 0.0, wz, -wy],
-        [wy, -wz, 0.0, wx],
-        [wz, wy, -wx, 0.0],
-    ])
+    return np.array(
+        [
+            [0.0, -wx, -wy, -wz],
+            [wx, 0.0, wz, -wy],
+            [wy, -wz, 0.0, wx],
+            [wz, wy, -wx, 0.0],
+        ]
+    )
 
 
 def skew(v: np.ndarray) -> np.ndarray:
     """[v x] (3, 3): skew(v) @ w == cross(v, w)."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
-def heading_ned(v_N: np.ndarray) -> float:
-    """Heading [rad] of a horizontal NED velocity, from North towards East."""
-    return float(np.arctan2(v_N[1], v_N[0]))

@@ -42,7 +42,7 @@ class Geometry:
     aspect_ratio: float
 
     @classmethod
-    def from_vehicle(cls, v: VehicleParams) -> "Geometry":
+    def from_vehicle(cls, v: VehicleParams) -> Geometry:
         eps = v.span / (2.0 * v.line_length)
         return cls(
             anhedral=eps,
@@ -96,7 +96,7 @@ class MassProperties:
     apparent_inertia_B: np.ndarray
 
     @classmethod
-    def from_vehicle(cls, v: VehicleParams) -> "MassProperties":
+    def from_vehicle(cls, v: VehicleParams) -> MassProperties:
         g = Geometry.from_vehicle(v)
         m1, m2 = v.canopy_mass, v.mass - v.canopy_mass
         # Rig frame: payload at the origin, canopy a line length above it (body -z).

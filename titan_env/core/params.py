@@ -11,26 +11,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-
-def _check(obj, name: str, lo: float | None = None, hi: float | None = None,
-           lo_open: bool = False, hi_open: bool = False) -> None:
-    """Raise ValueError unless ``obj.name`` is a finite number within [lo, hi] (or open bounds)."""
-    value = getattr(obj, name)
-    cls = type(obj).__name__
-    lo_s = "-inf" if lo is None else f"{lo:g}"
-    hi_s = "inf" if hi is None else f"{hi:g}"
-    allowed = f"{'(' if lo_open or lo is None else '['}{lo_s}, {hi_s}{')' if hi_open or hi is None else ']'}"
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{cls}.{name} = {value!r} is not a number; allowed range {allowed}") from None
-    bad = not math.isfinite(v)
-    if lo is not None:
-        bad |= v <= lo if lo_open else v < lo
-    if hi is not None:
-        bad |= v >= hi if hi_open else v > hi
-    if bad:
-        raise ValueError(f"{cls}.{name} = {value!r} is outside the allowed range {allowed}")
+from .validation import check_range
 
 
 @dataclass(frozen=True)
@@ -64,8 +45,8 @@ class AeroCoefficients:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            _check(self, f.name)
-        _check(self, "CD_payload", 0.0)
+            check_range(self, f.name)
+        check_range(self, "CD_payload", 0.0)
 
 
 @dataclass(frozen=True)
@@ -81,9 +62,9 @@ class AtmosphereParams:
     gravity: float = 1.352
 
     def __post_init__(self) -> None:
-        _check(self, "rho0", 0.0, 100.0, lo_open=True)
-        _check(self, "decay", 0.0, 0.1)
-        _check(self, "gravity", 0.0, 30.0, lo_open=True)
+        check_range(self, "rho0", 0.0, 100.0, lo_open=True)
+        check_range(self, "decay", 0.0, 0.1)
+        check_range(self, "gravity", 0.0, 30.0, lo_open=True)
 
     def density(self, altitude: float) -> float:
         """Density [kg/m^3] at ``altitude`` [m] above the target (eq. 27)."""
@@ -125,18 +106,18 @@ class VehicleParams:
     apparent_mass: bool = True
 
     def __post_init__(self) -> None:
-        _check(self, "mass", 1.0, 1e4)
-        _check(self, "canopy_mass", 0.0, self.mass, lo_open=True, hi_open=True)
-        _check(self, "span", 0.1, 100.0)
-        _check(self, "chord", 0.05, 50.0)
-        _check(self, "s_ref", 0.01, 1e3)
-        _check(self, "thickness_ratio", 0.01, 0.5)
+        check_range(self, "mass", 1.0, 1e4)
+        check_range(self, "canopy_mass", 0.0, self.mass, lo_open=True, hi_open=True)
+        check_range(self, "span", 0.1, 100.0)
+        check_range(self, "chord", 0.05, 50.0)
+        check_range(self, "s_ref", 0.01, 1e3)
+        check_range(self, "thickness_ratio", 0.01, 0.5)
         # eps = b/(2R) must stay below pi/2 for the arc geometry to make sense.
-        _check(self, "line_length", self.span / math.pi, 100.0, lo_open=True)
-        _check(self, "rigging_angle", -math.pi / 4, math.pi / 4)
-        _check(self, "canopy_x", -5.0, 5.0)
-        _check(self, "payload_side", 0.01, 10.0)
-        _check(self, "brake_time_constant", 1e-3, 10.0)
+        check_range(self, "line_length", self.span / math.pi, 100.0, lo_open=True)
+        check_range(self, "rigging_angle", -math.pi / 4, math.pi / 4)
+        check_range(self, "canopy_x", -5.0, 5.0)
+        check_range(self, "payload_side", 0.01, 10.0)
+        check_range(self, "brake_time_constant", 1e-3, 10.0)
         if not isinstance(self.apparent_mass, bool):
             raise ValueError(f"VehicleParams.apparent_mass = {self.apparent_mass!r}; allowed: True or False")
 
@@ -152,6 +133,6 @@ class IntegratorParams:
     substeps: int = 4
 
     def __post_init__(self) -> None:
-        _check(self, "dt", 1e-4, 2.0)
+        check_range(self, "dt", 1e-4, 2.0)
         if not isinstance(self.substeps, int) or not 1 <= self.substeps <= 1000:
             raise ValueError(f"IntegratorParams.substeps = {self.substeps!r}; allowed: an integer in [1, 1000]")

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .params import _check
+from .validation import check_range
 
 
 class WindModel:
@@ -84,11 +84,11 @@ class ShearWind(WindModel):
     name = "shear"
 
     def __post_init__(self) -> None:
-        _check(self, "speed", 0.0, 50.0)
-        _check(self, "direction", -4 * math.pi, 4 * math.pi)
-        _check(self, "reference_height", 1.0, 1e4)
-        _check(self, "roughness", 1e-5, 10.0)
-        _check(self, "depth", 1.0, 1e5)
+        check_range(self, "speed", 0.0, 50.0)
+        check_range(self, "direction", -4 * math.pi, 4 * math.pi)
+        check_range(self, "reference_height", 1.0, 1e4)
+        check_range(self, "roughness", 1e-5, 10.0)
+        check_range(self, "depth", 1.0, 1e5)
 
     def velocity(self, t: float, r_enu: np.ndarray) -> np.ndarray:
         s = self.speed * log_profile(r_enu[2], self.reference_height, self.roughness, self.depth)
@@ -114,13 +114,13 @@ class TitanWindParams:
     gust_time: float = 5.0
 
     def __post_init__(self) -> None:
-        _check(self, "max_mean_speed", 0.0, 20.0)
-        _check(self, "reference_height", 1.0, 1e4)
-        _check(self, "roughness", 1e-5, 10.0)
-        _check(self, "depth", 1.0, 1e5)
-        _check(self, "gust_std", 0.0, 10.0)
-        _check(self, "gust_std_vertical", 0.0, 10.0)
-        _check(self, "gust_time", 0.01, 1e4)
+        check_range(self, "max_mean_speed", 0.0, 20.0)
+        check_range(self, "reference_height", 1.0, 1e4)
+        check_range(self, "roughness", 1e-5, 10.0)
+        check_range(self, "depth", 1.0, 1e5)
+        check_range(self, "gust_std", 0.0, 10.0)
+        check_range(self, "gust_std_vertical", 0.0, 10.0)
+        check_range(self, "gust_time", 0.01, 1e4)
 
 
 @dataclass
@@ -191,5 +191,11 @@ def make_wind(spec) -> WindModel:
         return WIND_MODELS[spec]()
     if callable(getattr(spec, "velocity", None)) and callable(getattr(spec, "reset", None)):
         return spec
-    raise ValueError(f"wind = {spec!r}; allowed: one of {sorted(WIND_MODELS)} or an object with "
-                     "reset(rng) and velocity(t, r_enu) methods")
+    raise ValueError(
+        f"wind = {spec!r}; allowed: one of {sorted(WIND_MODELS)} or an object with "
+        "reset(rng) and velocity(t, r_enu) methods"
+    )
+
+
+#: The names ``make_wind`` accepts, in the order the docs list them (the one list of wind names).
+WIND_NAMES: tuple[str, ...] = tuple(WIND_MODELS)
