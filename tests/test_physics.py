@@ -17,6 +17,8 @@ from titan_env.core.params import AeroCoefficients, AtmosphereParams, Integrator
 G = 1.352
 MASS = 201.4
 
+ATM = AtmosphereParams()  # the default (Huygens) atmosphere the models below are built with
+
 
 def glide_state(altitude=300.0, speed=5.0, sink=3.0, heading=0.0):
     x = np.zeros(15)
@@ -53,10 +55,20 @@ def test_table_coefficients_are_the_papers():
     assert AtmosphereParams().gravity == 1.352
 
 
-def test_density_eq27():
-    atm = AtmosphereParams()
+def test_density_eq27_preset():
+    atm = AtmosphereParams.paper()
     assert atm.density(0.0) == pytest.approx(5.43)
     assert atm.density(1000.0) == pytest.approx(5.43 * math.exp(-0.512))
+
+
+def test_default_density_is_hydrostatic_at_huygens_surface():
+    # Hand value: N2 + 4.92 % CH4, M = 27.42 g/mol; H = R T / (M g) = 8.3145 * 93.65 / (0.027425 * 1.352)
+    atm = AtmosphereParams()
+    assert 1.0 / atm.decay == pytest.approx(21000.0, rel=1e-3)
+    assert atm.density(0.0) == pytest.approx(5.43)
+    # the fall in density over the paper's start height: 0.87 % (eq. 27 as printed: 8.9 %)
+    assert 1.0 - atm.density(183.0) / atm.rho0 == pytest.approx(0.00868, abs=2e-5)
+    assert 1.0 - AtmosphereParams.paper().density(183.0) / 5.43 == pytest.approx(0.0894, abs=2e-4)
 
 
 def test_lissaman_brown_by_hand():
@@ -123,7 +135,9 @@ def test_aero_loads_by_hand():
     F, M, a_out, b_out, V_out = aero_loads(x, np.zeros(3), model.p)
     assert a_out == pytest.approx(alpha)
     assert b_out == pytest.approx(math.atan(math.sin(beta) / math.cos(beta)))
-    rho = 5.43 * math.exp(-0.0512)
+    # the default atmosphere by hand: isothermal hydrostatic decay M g / (R T) at Huygens' surface state
+    molar_mass = 0.9508 * 28.0134e-3 + 0.0492 * 16.043e-3
+    rho = 5.43 * math.exp(-100.0 * molar_mass * 1.352 / (8.314462618 * 93.65))
     qS = 0.5 * rho * V**2 * 7.25
     ds, da = 0.4, 0.4
     CL = 0.091 + 0.90 * alpha + 0.21 * ds
@@ -157,7 +171,7 @@ def test_apparent_mass_off_is_exactly_eqs_1_to_8():
         xd = derivative_py(x, u, w, model.p)
         F, M, *_ = aero_loads(x, w, model.p)
         C = frames.quat_to_dcm(x[6:10])
-        rho = 5.43 * math.exp(-0.512e-3 * 150.0)
+        rho = ATM.density(150.0)
         I = model.mass_properties.inertia_B + rho * model.mass_properties.inertia_gas_B
         om = x[10:13]
         np.testing.assert_allclose(xd[0:3], x[3:6], rtol=1e-13)  # eq. 1
@@ -215,7 +229,7 @@ def test_steady_glide_matches_force_balance(apparent_mass, brakes):
     ds = 0.5 * sum(brakes)
     CL = 0.091 + 0.9 * alpha + 0.21 * ds
     CD = 0.25 + 0.12 * alpha**2 + 0.30 * ds + 1.0 * 0.8**2 / 7.25  # canopy + payload (S2/S_ref)
-    rho = 5.43 * math.exp(-0.512e-3 * -x[2])
+    rho = ATM.density(-x[2])
     V_hand = math.sqrt(2 * MASS * G / (rho * 7.25 * math.hypot(CL, CD)))
     airspeed = np.linalg.norm(x[3:6])
     assert airspeed == pytest.approx(V_hand, rel=0.02)
@@ -251,14 +265,14 @@ def test_trim_is_stable(apparent_mass):
     traj = fly(model, x, (0.0, 0.0), 90.0)
     assert np.abs(traj[-1, 10:13]).max() < 0.01 * 0.1
     # back on the same glide: equivalent airspeed V sqrt(rho) (density changes with altitude)
-    veq = [np.linalg.norm(s[3:6]) * math.sqrt(math.exp(0.512e-3 * s[2])) for s in (trim, traj[-1])]
+    veq = [np.linalg.norm(s[3:6]) * math.sqrt(ATM.density(-s[2])) for s in (trim, traj[-1])]
     assert veq[1] == pytest.approx(veq[0], rel=0.01)
 
 
 def kinetic_potential_energy(model, x):
     """Body + fluid kinetic energy + potential energy [J] in still air."""
     mp = model.mass_properties
-    rho = 5.43 * math.exp(0.512e-3 * x[2])
+    rho = ATM.density(-x[2])
     C = frames.quat_to_dcm(x[6:10])
     v_B = C.T @ x[3:6]
     om = x[10:13]

@@ -49,26 +49,71 @@ class AeroCoefficients:
         check_range(self, "CD_payload", 0.0)
 
 
+# Huygens at the surface (Fulchignoni et al. 2005, Nature 438, 785-791: HASI): T = 93.65 K, p = 1467 hPa.
+# Near-surface methane mole fraction 0.0492, the rest N2 (Niemann et al. 2005, Nature 438, 779-784: GCMS).
+HUYGENS_SURFACE_TEMPERATURE = 93.65  # [K]
+HUYGENS_SURFACE_PRESSURE = 1467e2  # [Pa]
+HUYGENS_METHANE_FRACTION = 0.0492  # [-], mole fraction
+GAS_CONSTANT = 8.314462618  # [J/(mol K)]
+MOLAR_MASS_N2 = 28.0134e-3  # [kg/mol]
+MOLAR_MASS_CH4 = 16.043e-3  # [kg/mol]
+TITAN_GRAVITY = 1.352  # [m/s^2], Table 3
+
+
+def hydrostatic_decay(
+    temperature: float = HUYGENS_SURFACE_TEMPERATURE,
+    methane_fraction: float = HUYGENS_METHANE_FRACTION,
+    gravity: float = TITAN_GRAVITY,
+    lapse_rate: float = 0.0,
+) -> float:
+    """Density decay rate [1/m] at the surface of a hydrostatic ideal-gas atmosphere.
+
+    d(ln rho)/dh = -(M g / (R T) - Gamma / T), with the mean molar mass M of an N2-CH4 mixture and the
+    temperature lapse rate Gamma = -dT/dh [K/m] (0: isothermal). Its inverse is the density scale height.
+    """
+    molar_mass = (1.0 - methane_fraction) * MOLAR_MASS_N2 + methane_fraction * MOLAR_MASS_CH4
+    return molar_mass * gravity / (GAS_CONSTANT * temperature) - lapse_rate / temperature
+
+
 @dataclass(frozen=True)
 class AtmosphereParams:
-    """Titan's near-surface atmosphere and gravity.
+    """Titan's near-surface atmosphere and gravity: rho(h) = rho0 exp(-decay h) (the form of eq. 27).
 
-    rho0: surface density [kg/m^3]; decay: density scale rate [1/m], rho(h) = rho0 exp(-decay h)
-    (paper eq. 27); gravity: [m/s^2] (Table 3).
+    rho0: surface density [kg/m^3] (the paper's 5.43; HASI's surface state as an ideal gas gives 5.17,
+    and the real gas is denser, docs/model.md);
+    decay: density decay rate [1/m]. The default, 4.76e-5 1/m (scale height 21.0 km), is the isothermal
+    hydrostatic value at Huygens' surface state (``hydrostatic_decay()``): density falls 0.9 % by 183 m.
+    The paper prints 0.512e-3 1/m (scale height 1.95 km, ten times too short for Titan: a slip of a power
+    of ten); ``AtmosphereParams.paper()`` keeps it for reproducing the paper.
+    gravity: [m/s^2] (Table 3).
     """
 
     rho0: float = 5.43
-    decay: float = 0.512e-3
-    gravity: float = 1.352
+    decay: float = hydrostatic_decay()
+    gravity: float = TITAN_GRAVITY
 
     def __post_init__(self) -> None:
         check_range(self, "rho0", 0.0, 100.0, lo_open=True)
         check_range(self, "decay", 0.0, 0.1)
         check_range(self, "gravity", 0.0, 30.0, lo_open=True)
 
+    @classmethod
+    def paper(cls) -> AtmosphereParams:
+        """The paper's eq. 27 as printed: rho = 5.43 exp(-0.512e-3 h)."""
+        return cls(rho0=5.43, decay=0.512e-3, gravity=TITAN_GRAVITY)
+
+    @classmethod
+    def huygens(cls) -> AtmosphereParams:
+        """The default: the paper's surface density with the hydrostatic decay at Huygens' surface state."""
+        return cls()
+
     def density(self, altitude: float) -> float:
-        """Density [kg/m^3] at ``altitude`` [m] above the target (eq. 27)."""
+        """Density [kg/m^3] at ``altitude`` [m] above the target."""
         return self.rho0 * math.exp(-self.decay * altitude)
+
+
+#: Named atmospheres: the physically sound default and the paper's eq. 27 as printed.
+ATMOSPHERES = {"huygens": AtmosphereParams.huygens, "paper": AtmosphereParams.paper}
 
 
 @dataclass(frozen=True)
