@@ -51,10 +51,21 @@ def save_agent(directory, model, vec_normalize, meta: dict) -> Path:
 
 
 def _agent_dir(name: str, path) -> Path:
+    """The saved-agent directory of ``path``: the directory itself, or the directory of one of its
+    three files (``model.zip``, ``vecnormalize.pkl``, ``agent.json``); default ``models/<name>/``."""
     if path is None:
         return MODELS_DIR / name
     p = Path(path)
-    return p.parent if p.suffix == ".zip" else p
+    if p.is_dir():
+        return p
+    if p.name in (MODEL_FILE, VECNORM_FILE, META_FILE) or (p.suffix == ".zip" and not p.exists()):
+        return p.parent
+    if p.is_file():
+        raise ValueError(
+            f"path = {str(p)!r} is a file but not one of a saved agent's {MODEL_FILE}, {VECNORM_FILE}, "
+            f"{META_FILE}; allowed: a saved '{name}' agent directory or one of those files in it"
+        )
+    return p
 
 
 def _require(p: Path, what: str) -> Path:
@@ -185,6 +196,24 @@ class LearnedResidualPolicy(LearnedPolicy):
         return (action[0] if single else action), state
 
 
+def _load_normalization(d: Path, meta: dict):
+    """The frozen VecNormalize of the agent in ``d``, or None when ``agent.json`` says
+    ``"normalize": false``. A ``vecnormalize.pkl`` beside ``"normalize": false`` is an error: the
+    two disagree on what the model was trained on, and flying it either way could be wrong."""
+    normalize = meta.get("normalize", True)
+    if not isinstance(normalize, bool):
+        raise ValueError(f"{d / META_FILE}: 'normalize' = {normalize!r}; allowed: true or false")
+    if normalize:
+        return load_vec_normalize(d / VECNORM_FILE)
+    if (d / VECNORM_FILE).exists():
+        raise ValueError(
+            f'{d / META_FILE} says "normalize": false but {d / VECNORM_FILE} is present; the two disagree on '
+            f'whether the model saw normalised observations. Set "normalize": true to use the statistics, or '
+            f"remove {VECNORM_FILE} if the model was trained without normalisation"
+        )
+    return None
+
+
 def _load(agent: str, env, path, device: str):
     d = _agent_dir(agent, path)
     if not d.is_dir():
@@ -194,7 +223,7 @@ def _load(agent: str, env, path, device: str):
             f"to models/{agent}/, or pass path=)"
         )
     meta = _read_meta(d, agent)
-    vn = load_vec_normalize(d / VECNORM_FILE) if meta.get("normalize", True) else None
+    vn = _load_normalization(d, meta)
     model = _load_model(d / MODEL_FILE, device)
     n_env = _obs_dim(env) if env is not None else None
     n_model = int(model.observation_space.shape[0]) - (ACTION_DIM if agent == "residual" else 0)
@@ -208,13 +237,15 @@ def _load(agent: str, env, path, device: str):
 
 
 def load_ppo(env=None, path=None, device: str = "cpu") -> LearnedPolicy:
-    """The PPO agent saved in ``path`` (a directory or its ``model.zip``; default ``models/ppo/``)."""
+    """The PPO agent saved in ``path`` (a directory or one of its files ``model.zip``,
+    ``vecnormalize.pkl``, ``agent.json``; default ``models/ppo/``)."""
     _, meta, model, vn = _load("ppo", env, path, device)
     return LearnedPolicy(model, vn, meta)
 
 
 def load_residual(env=None, path=None, prior=None, device: str = "cpu", **prior_kwargs) -> LearnedResidualPolicy:
-    """The residual agent saved in ``path`` (default ``models/residual/``), composed with ``prior``.
+    """The residual agent saved in ``path`` (as for :func:`load_ppo`; default ``models/residual/``),
+    composed with ``prior``.
 
     ``prior``: a policy object, a registered name, or None for the prior recorded in ``agent.json``
     (normally ``"expert"``, built with the recorded ``prior_kwargs`` so that it plans as it did in

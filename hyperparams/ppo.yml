@@ -1,11 +1,14 @@
 # PPO hyperparameters in rl-baselines3-zoo's format (hyperparameters/ppo.yml): one entry per env id.
-# Read by agents.training (train.py); CLI flags (--n-envs, --timesteps, --hyperparams k=v) override.
+# Read by agents.training.config (train.py) and by rl-zoo3; CLI flags (--n-envs, --timesteps, --hyperparams k=v) override.
 #
 # Episodes last ~800 control steps (dt = 0.1 s) and the reward is dominated by the terminal miss
 # distance, hence gamma close to 1 (0.999^800 ~ 0.45) and long rollouts.
 #
-# env_kwargs go to the env (TitanParafoil-v0 options; for the residual also residual_scale);
-# train.py adds start="random" and wind=--wind unless they are set here.
+# env_kwargs go to the env (TitanParafoil-v0 options; for the residual also residual_scale).
+# train.py sets start and wind from --start/--wind (defaults "random" and "titan", the values
+# written here), so train.py and rl-zoo3 train the same task:
+#   python -m rl_zoo3.train --algo ppo --env TitanParafoil-v0 --gym-packages titan_env \
+#       --conf-file hyperparams/ppo.yml
 
 TitanParafoil-v0:  # PPO from scratch: the env's own observation (15) and reward
   n_envs: 8
@@ -23,6 +26,9 @@ TitanParafoil-v0:  # PPO from scratch: the env's own observation (15) and reward
   max_grad_norm: 0.5
   vf_coef: 0.5
   policy_kwargs: "dict(log_std_init=-1, ortho_init=True, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+  env_kwargs:
+    start: random
+    wind: titan
 
 TitanParafoilResidual-v0:  # residual on the SCvx expert: env observation + expert action (17)
   n_envs: 8
@@ -43,4 +49,6 @@ TitanParafoilResidual-v0:  # residual on the SCvx expert: env observation + expe
   # the last layer of the mean is zeroed by make_residual_ppo.
   policy_kwargs: "dict(log_std_init=-3, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
   env_kwargs:
+    start: random
+    wind: titan
     residual_scale: 0.5

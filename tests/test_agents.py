@@ -17,8 +17,9 @@ import yaml
 import titan_env
 from agents import available_policies, load_policy, register_policy
 from agents.learned import LearnedResidualPolicy, load_vec_normalize, save_agent
-from agents.residual import ResidualWrapper, compose_action, critic_parameters, make_residual_ppo, warm_up_critic
+from agents.residual import ResidualWrapper, compose_action
 from agents.training import ScenarioCycle, TrainConfig, parse_assignments, resolve_hyperparams, resume_files, train
+from agents.training.residual_ppo import critic_parameters, make_residual_ppo, warm_up_critic
 
 torch.set_num_threads(1)
 
@@ -265,6 +266,7 @@ def test_load_missing_and_corrupt_files(tmp_path):
     (d / "vecnormalize.pkl").write_bytes(b"\x80\x04 not a pickle")
     with pytest.raises(ValueError, match="vecnormalize.pkl.*VecNormalize"):
         load_policy("ppo", None, path=d)
+    (d / "vecnormalize.pkl").unlink()
     (d / "agent.json").write_text(json.dumps({"agent": "ppo", "obs_dim": 15, "normalize": False}))
     (d / "model.zip").write_bytes(b"PK\x03\x04 garbage, not a zip")
     with pytest.raises(ValueError, match=r"model\.zip.*SB3 PPO model"):
@@ -289,7 +291,7 @@ def test_load_missing_and_corrupt_files(tmp_path):
         ({"residual_scale": 0.0}, "residual_scale = 0.0"),
         ({"agent": "ppo", "critic_warmup_steps": 64}, "critic_warmup_steps"),
         ({"eval_freq": -1}, "eval_freq = -1"),
-        ({"vec_env": "ray"}, "vec_env = 'ray'"),
+        ({"vec_env": "mpi"}, "vec_env = 'mpi'"),
         ({"torch_threads": 0}, "torch_threads = 0"),
     ],
 )

@@ -7,7 +7,7 @@ import pytest
 
 import titan_env  # noqa: F401
 from agents import load_policy
-from agents.training_plots import plot_training
+from agents.training.plots import plot_training
 
 
 @pytest.mark.parametrize("name", ["ppo", "residual"])

@@ -1,4 +1,4 @@
-"""Training-curve plot of a run directory: ``python -m agents.training_plots RUN_DIR [--out PNG]``.
+"""Training-curve plot of a run directory: ``python -m agents.training.plots RUN_DIR [--out PNG]``.
 
 Reads the run's ``logs/progress.csv`` (SB3's logger: episode reward and the miss distance of the
 training episodes that touched down) and ``eval/evaluations.npz`` (EvalCallback on the held-out

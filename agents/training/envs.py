@@ -1,0 +1,127 @@
+"""Environment construction for training: the training VecEnv (one of several vector-env kinds),
+the held-out evaluation env (:class:`ScenarioCycle` over the paper's cells) and the picklable
+:class:`EnvFactory` that builds one env of either.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+import gymnasium as gym
+
+import titan_env
+
+from ..registry import load_policy
+from ..residual import ResidualWrapper
+from .config import EVAL_SEED, Hyperparams, TrainConfig
+
+
+class ScenarioCycle(gym.Wrapper):
+    """Held-out evaluation scenarios: episode j (counted from the last :meth:`rewind`) starts at
+    cell ``cells[j % len(cells)]`` = (r0_scale, v0_scale) with ``start="nominal"`` and the env
+    seeded ``seed + j % len(cells)``; ``reset``'s own seed is ignored, its options are kept."""
+
+    def __init__(self, env: gym.Env, cells, seed: int = EVAL_SEED) -> None:
+        super().__init__(env)
+        self.cells = [(float(r), float(v)) for r, v in cells]
+        if not self.cells:
+            raise ValueError("cells is empty; allowed: a list of (r0_scale, v0_scale)")
+        self.seed = int(seed)
+        self._k = 0
+
+    def rewind(self) -> None:
+        self._k = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        j = self._k % len(self.cells)
+        self._k += 1
+        r, v = self.cells[j]
+        opts = dict(options or {}, start="nominal", r0_scale=r, v0_scale=v)
+        return self.env.reset(seed=self.seed + j, options=opts)
+
+
+class EnvFactory:
+    """Builds one (picklable, for SubprocVecEnv) env: TitanParafoil-v0 with ``env_kwargs``,
+    optionally cycling through evaluation ``cells``, and for the residual wrapped with a fresh
+    prior ``load_policy(prior, env, **prior_kwargs)``."""
+
+    def __init__(
+        self,
+        agent: str,
+        env_kwargs: dict,
+        prior: str = "expert",
+        prior_kwargs: dict | None = None,
+        residual_scale: float | None = None,
+        cells=None,
+    ) -> None:
+        self.agent, self.env_kwargs, self.prior = agent, dict(env_kwargs), prior
+        self.prior_kwargs, self.residual_scale, self.cells = dict(prior_kwargs or {}), residual_scale, cells
+
+    def __call__(self) -> gym.Env:
+        env = gym.make(titan_env.ENV_ID, **self.env_kwargs)
+        if self.cells is not None:
+            env = ScenarioCycle(env, self.cells)
+        if self.agent == "residual":
+            prior = self.prior if not isinstance(self.prior, str) else load_policy(self.prior, env, **self.prior_kwargs)
+            env = ResidualWrapper(env, prior, self.residual_scale)
+        return env
+
+
+def _factory(config: TrainConfig, hp: Hyperparams, cells=None) -> EnvFactory:
+    return EnvFactory(config.agent, hp.env_kwargs, config.prior, config.prior_kwargs, hp.residual_scale, cells)
+
+
+def resolve_vec_env(config: TrainConfig, hp: Hyperparams) -> str:
+    """The vector-env kind of the training envs ("auto" resolved); a kind whose package is missing
+    raises ``ValueError`` here, before anything is written."""
+    kind = config.vec_env if config.vec_env != "auto" else ("subproc" if hp.n_envs > 1 else "dummy")
+    if kind == "ray" and importlib.util.find_spec("ray") is None:
+        raise ValueError("vec_env = 'ray' needs the ray package (pip install 'titan-parafoil[ray]')")
+    if kind == "native":
+        if importlib.util.find_spec("titan_env.vector") is None:
+            raise ValueError(
+                "vec_env = 'native': the batched vector env (titan_env.vector) is not available yet; "
+                "allowed now: 'auto', 'subproc', 'dummy', 'ray'"
+            )
+        # the hook: once titan_env.vector and its SB3 adapter land, build the adapter in
+        # make_train_env (kind "native") and return "native" here
+        raise ValueError(
+            "vec_env = 'native': titan_env.vector exists but train() is not wired to it yet "
+            "(agents/training/envs.py: resolve_vec_env, make_train_env); "
+            "allowed now: 'auto', 'subproc', 'dummy', 'ray'"
+        )
+    return kind
+
+
+def make_train_env(config: TrainConfig, hp: Hyperparams):
+    """The training VecEnv: ``hp.n_envs`` envs from :class:`EnvFactory`, each in a Monitor and
+    seeded ``config.seed + i``, vectorised as ``config.vec_env`` says (SubprocVecEnv,
+    DummyVecEnv or :class:`~agents.training.ray_vec_env.RayVecEnv`), in VecNormalize when
+    configured."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+    kind = resolve_vec_env(config, hp)
+    if kind == "ray":
+        from .ray_vec_env import RayVecEnv
+
+        vec_env_cls = RayVecEnv
+    else:
+        vec_env_cls = SubprocVecEnv if kind == "subproc" else DummyVecEnv
+    venv = make_vec_env(_factory(config, hp), n_envs=hp.n_envs, seed=config.seed, vec_env_cls=vec_env_cls)
+    return VecNormalize(venv, **hp.normalize) if hp.normalize is not None else venv
+
+
+def make_eval_env(config: TrainConfig, hp: Hyperparams, cells=None):
+    """One env cycling through ``cells`` (default the paper's 13), rewards unnormalised."""
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from titan_env import scenarios
+
+    factory = _factory(config, hp, cells if cells is not None else scenarios.paper_cells())
+    venv = DummyVecEnv([lambda: Monitor(factory())])
+    if hp.normalize is None:
+        return venv
+    kw = dict(hp.normalize, norm_reward=False)
+    return VecNormalize(venv, training=False, **kw)
