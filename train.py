@@ -5,7 +5,8 @@
     python train.py --agent ppo --resume runs/ppo_s0_20250101-120000 --timesteps 3000000
 
 Hyperparameters come from hyperparams/ppo.yml (rl-zoo3 format; entry TitanParafoil-v0 for ppo,
-TitanParafoilResidual-v0 for residual); flags override it. Prints the run directory.
+TitanParafoilResidual-v0 for residual); flags override it. Prints the run directory, then the
+command that evaluates the agent it saved.
 """
 
 from __future__ import annotations
@@ -14,16 +15,26 @@ import argparse
 import logging
 import sys
 
-from agents.training import AGENTS, HYPERPARAMS_FILE, STARTS, VEC_ENVS, WINDS, TrainConfig, parse_assignments, train
+from agents.training import (
+    AGENTS,
+    HYPERPARAMS_FILE,
+    STARTS,
+    VEC_ENVS,
+    WINDS,
+    TrainConfig,
+    evaluate_command,
+    parse_assignments,
+    train,
+)
 
 
-def parse_args(argv=None) -> TrainConfig:
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--agent", choices=AGENTS, default="residual")
+    p.add_argument("--agent", choices=AGENTS, default="residual", help="residual (on --prior) or ppo (from scratch)")
     p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the YAML's n_timesteps)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="training envs are seeded seed + i; torch and SB3 with seed")
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: the YAML's n_envs)")
-    p.add_argument("--wind", choices=WINDS, default="titan")
+    p.add_argument("--wind", choices=WINDS, default="titan", help="wind of the training and evaluation envs")
     p.add_argument("--start", choices=STARTS, default="random", help="training start distribution")
     p.add_argument("--out", default="runs", help="parent directory of the run directory")
     p.add_argument(
@@ -39,8 +50,12 @@ def parse_args(argv=None) -> TrainConfig:
         metavar="KEY=VALUE",
         help="keyword for the prior's factory, e.g. replan_interval=null (repeatable)",
     )
-    p.add_argument("--residual-scale", type=float, default=None)
-    p.add_argument("--hyperparams-file", default=str(HYPERPARAMS_FILE))
+    p.add_argument(
+        "--residual-scale", type=float, default=None, help="residual's scale in (0, 2] (default: the YAML's, else 0.5)"
+    )
+    p.add_argument(
+        "--hyperparams-file", default=str(HYPERPARAMS_FILE), help="rl-zoo3-format YAML (default: hyperparams/ppo.yml)"
+    )
     p.add_argument(
         "--hyperparams",
         nargs="*",
@@ -61,18 +76,29 @@ def parse_args(argv=None) -> TrainConfig:
         default=0,
         help="zero-residual env steps to fit the critic on before training (residual; 0: off)",
     )
-    p.add_argument("--critic-warmup-epochs", type=int, default=10)
+    p.add_argument("--critic-warmup-epochs", type=int, default=10, help="fitting epochs of the critic warm-up")
     p.add_argument("--eval-freq", type=int, default=50_000, help="env steps between evaluations (0: off)")
     p.add_argument("--eval-episodes", type=int, default=13, help="episodes per evaluation (13 paper cells)")
     p.add_argument("--checkpoint-freq", type=int, default=100_000, help="env steps between checkpoints (0: off)")
     p.add_argument("--resume", default=None, help="checkpoint zip or run directory to continue from")
-    p.add_argument("--vec-env", choices=VEC_ENVS, default="auto")
-    p.add_argument("--device", default="cpu")
+    p.add_argument(
+        "--vec-env",
+        choices=VEC_ENVS,
+        default="auto",
+        help="training envs: auto (subproc for n-envs > 1, else dummy), subproc, dummy, ray (each env a Ray actor, "
+        "on a running Ray instance or a local one), native (the batched titan_env.vector env, when available)",
+    )
+    p.add_argument("--device", default="cpu", help="torch device of the learner (default: cpu)")
     p.add_argument("--torch-threads", type=int, default=1, help="torch threads of the learner (0: torch's default)")
-    p.add_argument("--no-progress-bar", action="store_true")
-    p.add_argument("--no-tensorboard", action="store_true")
+    p.add_argument("--no-progress-bar", action="store_true", help="no progress bar on the console")
+    p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard events in <run>/logs")
     p.add_argument("-v", "--verbose", type=int, default=0, help="SB3 verbosity (0, 1, 2)")
-    a = p.parse_args(argv)
+    return p
+
+
+def parse_args(argv=None) -> TrainConfig:
+    """The TrainConfig of the command line ``argv`` (``ValueError`` for a bad value)."""
+    a = build_parser().parse_args(argv)
     return TrainConfig(
         agent=a.agent,
         timesteps=a.timesteps,
@@ -112,6 +138,7 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(run_dir)
+    print(f"evaluate it with: {evaluate_command(run_dir, config)}")
     return 0
 
 

@@ -1,8 +1,11 @@
 """Training speed: env steps per second of residual and pure-PPO training, in the same run.
 
-    python benchmarks/train_speed.py                       # prior = the SCvx expert when registered
-    python benchmarks/train_speed.py --prior unguided --n-envs 2 --n-steps 512 --timesteps 4096 --repeats 3
-    python benchmarks/train_speed.py --prior-kwarg replan_interval=null   # the expert planning once per episode
+    python -m benchmarks.train_speed                       # prior = the SCvx expert when registered
+    python -m benchmarks.train_speed --prior unguided --n-envs 2 --n-steps 512 --timesteps 4096 --repeats 3
+    python -m benchmarks.train_speed --prior-kwarg replan_interval=null   # the expert planning once per episode
+
+(from the repository root; ``python benchmarks/train_speed.py`` works too once the package is
+installed, ``pip install -e .``).
 
 Both agents train with the same n_envs, n_steps, batch size and epochs (the residual entry of
 hyperparams/ppo.yml with n_steps/batch_size overridden; the PPO entry likewise), on the same
@@ -18,9 +21,6 @@ import argparse
 import statistics
 import sys
 import time
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from agents import available_policies
 from agents.training import (

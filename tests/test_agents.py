@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import shlex
 
 import gymnasium as gym
 import numpy as np
@@ -352,8 +353,154 @@ def test_train_script_end_to_end(tmp_path, capsys):
         ]
     )
     assert rc == 0
-    run = capsys.readouterr().out.strip().splitlines()[-1]
+    run, command = capsys.readouterr().out.strip().splitlines()[-2:]
     assert json.loads((tmp_path / run.split("/")[-1] / "agent.json").read_text())["prior"] == "unguided"
+    # the last line is the command that evaluates this run, with flags evaluate.py accepts
+    prefix = "evaluate it with: python evaluate.py "
+    assert command.startswith(prefix)
+    import evaluate
+
+    args = evaluate.parse_args(shlex.split(command[len(prefix) :]))
+    assert args.policies == run and args.wind == "titan" and args.out == f"{run}/evaluation"
     assert train_script.main(["--agent", "residual", "--prior", "nope", "--out", str(tmp_path)]) == 2
     assert "not a registered policy" in capsys.readouterr().err
     assert "residual" in available_policies() and "ppo" in available_policies()
+
+
+def _saved_ppo(directory, normalize: bool = True):
+    """A fresh (untrained) PPO saved as an agent directory: model.zip, agent.json and, when
+    ``normalize``, vecnormalize.pkl."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    venv = DummyVecEnv([lambda: gym.make(titan_env.ENV_ID, **SHORT)])
+    vn = VecNormalize(venv) if normalize else None
+    model = PPO("MlpPolicy", vn or venv, seed=0, **TINY)
+    save_agent(directory, model, vn, {"agent": "ppo", "obs_dim": 15, "normalize": normalize})
+    return model
+
+
+def test_load_policy_accepts_the_files_of_an_agent_directory(tmp_path):
+    model = _saved_ppo(tmp_path)
+    obs = np.zeros(15, np.float32)
+    expected = load_policy("ppo", None, path=tmp_path).predict(obs)[0]
+    for name in ("agent.json", "model.zip", "vecnormalize.pkl"):
+        policy = load_policy("ppo", None, path=tmp_path / name)
+        np.testing.assert_array_equal(policy.predict(obs)[0], expected)
+    assert policy.model.observation_space == model.observation_space
+    (tmp_path / "notes.txt").write_text("not an agent file")
+    with pytest.raises(ValueError, match=r"notes\.txt.*is a file but not one of.*agent\.json"):
+        load_policy("ppo", None, path=tmp_path / "notes.txt")
+
+
+def test_normalize_false_beside_a_vecnormalize_pickle_is_an_error(tmp_path):
+    _saved_ppo(tmp_path)
+    (tmp_path / "agent.json").write_text(json.dumps({"agent": "ppo", "obs_dim": 15, "normalize": False}))
+    with pytest.raises(ValueError, match=r'"normalize": false but .*vecnormalize\.pkl is present'):
+        load_policy("ppo", None, path=tmp_path)
+    (tmp_path / "vecnormalize.pkl").unlink()  # consistent again: a model trained without normalisation
+    assert load_policy("ppo", None, path=tmp_path).vec_normalize is None
+    (tmp_path / "agent.json").write_text(json.dumps({"agent": "ppo", "obs_dim": 15, "normalize": "no"}))
+    with pytest.raises(ValueError, match="'normalize' = 'no'; allowed: true or false"):
+        load_policy("ppo", None, path=tmp_path)
+
+
+def test_training_names_still_importable_from_agents():
+    import agents
+    from agents.training import residual_ppo
+
+    assert agents.make_residual_ppo is residual_ppo.make_residual_ppo
+    assert agents.warm_up_critic is residual_ppo.warm_up_critic
+    with pytest.raises(AttributeError, match="no_such_name"):
+        agents.no_such_name  # noqa: B018
+
+
+def test_native_vec_env_is_a_clear_error_until_wired(tmp_path):
+    cfg = _config(tmp_path, "ppo", vec_env="native")
+    with pytest.raises(ValueError, match="vec_env = 'native'.*allowed now: 'auto', 'subproc', 'dummy', 'ray'"):
+        train(cfg)
+    assert not (tmp_path / "runs").exists()  # refused before anything was written
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray = pytest.importorskip("ray")
+    started = not ray.is_initialized()
+    if started:
+        ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    yield ray
+    if started:
+        ray.shutdown()
+
+
+def test_ray_vec_env_matches_dummy_vec_env(local_ray):
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.training.ray_vec_env import RayVecEnv
+
+    def make():
+        return gym.make(titan_env.ENV_ID, **SHORT, start="random", wind="titan")
+
+    dummy = make_vec_env(make, n_envs=2, seed=7, vec_env_cls=DummyVecEnv)
+    remote = make_vec_env(make, n_envs=2, seed=7, vec_env_cls=RayVecEnv, vec_env_kwargs={"num_cpus": 0.5})
+    try:
+        np.testing.assert_array_equal(remote.reset(), dummy.reset())
+        rng = np.random.default_rng(0)
+        n_done = 0
+        for _ in range(120):  # 100-step episodes: both envs autoreset once
+            actions = rng.uniform(-1, 1, (2, 2)).astype(np.float32)
+            o1, r1, d1, i1 = dummy.step(actions)
+            o2, r2, d2, i2 = remote.step(actions)
+            np.testing.assert_array_equal(o2, o1)
+            np.testing.assert_allclose(r2, r1, rtol=1e-6)  # DummyVecEnv keeps rewards in float32, as SB3 does
+            np.testing.assert_array_equal(d2, d1)
+            for a, b in zip(i1, i2):
+                if "terminal_observation" in a:
+                    np.testing.assert_array_equal(b["terminal_observation"], a["terminal_observation"])
+                    assert b["TimeLimit.truncated"] == a["TimeLimit.truncated"]
+            n_done += int(d1.sum())
+        assert n_done == 2
+        assert remote.get_attr("spec")[0].id == titan_env.ENV_ID
+        from stable_baselines3.common.monitor import Monitor
+
+        assert remote.env_is_wrapped(Monitor) == dummy.env_is_wrapped(Monitor) == [True, True]
+    finally:
+        dummy.close()
+        remote.close()
+
+
+def test_train_with_ray_vec_env(tmp_path, local_ray):
+    run = train(_config(tmp_path, "ppo", vec_env="ray", timesteps=64, hyperparams={**TINY, "n_epochs": 1}))
+    assert yaml.safe_load((run / "config.yaml").read_text())["resolved"]["vec_env"] == "ray"
+    assert json.loads((run / "agent.json").read_text())["num_timesteps"] == 64
+
+
+# -- the demo --------------------------------------------------------------------------------------
+
+
+def test_demo_flies_and_plots(tmp_path, capsys):
+    from agents import demo
+
+    demo.main(["--policy", "unguided", "--wind", "constant", "--out", str(tmp_path)])
+    line = capsys.readouterr().out.strip()
+    assert line.startswith("unguided: miss ") and line.endswith(str(tmp_path / "trajectory.png"))
+    assert (tmp_path / "trajectory.png").stat().st_size > 10_000
+    flight = demo.fly("unguided", "none", seed=0)
+    assert flight.info["miss_distance"] > 0 and abs(flight.positions[-1, 2]) < 1.0  # touched down
+    assert flight.positions.shape == (flight.times.size, 3)
+    with pytest.raises(SystemExit):
+        demo.parse_args(["--policy", "no-such-policy"])
+    assert "homing" in capsys.readouterr().err  # the error lists the policy names
+
+
+def test_env_layer_imports_nothing_above_it():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, titan_env, titan_env.render, titan_env.validate; "
+        "print([m for m in sys.modules if m.split('.')[0] in ('agents', 'guidance')])"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
