@@ -504,3 +504,33 @@ def test_env_layer_imports_nothing_above_it():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+# -- rl-zoo3 ---------------------------------------------------------------------------------------
+
+
+def test_zoo_entry_trains_the_task_train_py_trains():
+    from agents.training import HYPERPARAMS_FILE, load_hyperparams
+
+    for agent, env_id in (("ppo", titan_env.ENV_ID), ("residual", "TitanParafoilResidual-v0")):
+        entry = load_hyperparams(HYPERPARAMS_FILE, env_id)
+        written = {k: v for k, v in entry["env_kwargs"].items() if k != "residual_scale"}
+        assert (
+            written == resolve_hyperparams(TrainConfig(agent=agent)).env_kwargs == {"start": "random", "wind": "titan"}
+        )
+
+
+@pytest.mark.slow
+def test_rl_zoo3_trains_on_the_yaml(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("rl_zoo3")
+    root = Path(__file__).resolve().parents[1]  # the README's command, run from the repository root
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", titan_env.ENV_ID]
+    cmd += ["--gym-packages", "titan_env", "--conf-file", "hyperparams/ppo.yml", "-n", "2048", "-f", str(tmp_path)]
+    subprocess.run(cmd + ["--seed", "0", "--eval-freq", "-1"], check=True, capture_output=True, timeout=600, cwd=root)
+    saved = tmp_path / "ppo" / f"{titan_env.ENV_ID}_1"
+    assert (saved / f"{titan_env.ENV_ID}.zip").is_file()
+    assert (saved / titan_env.ENV_ID / "vecnormalize.pkl").is_file()
