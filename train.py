@@ -86,7 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
         choices=VEC_ENVS,
         default="auto",
         help="training envs: auto (subproc for n-envs > 1, else dummy), subproc, dummy, ray (each env a Ray actor, "
-        "on a running Ray instance or a local one), native (the batched titan_env.vector env, when available)",
+        "on a running Ray instance or a local one), native (ppo only: the batched titan_env.vector env, "
+        "where installed)",
     )
     p.add_argument("--device", default="cpu", help="torch device of the learner (default: cpu)")
     p.add_argument("--torch-threads", type=int, default=1, help="torch threads of the learner (0: torch's default)")

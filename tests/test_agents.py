@@ -415,11 +415,20 @@ def test_training_names_still_importable_from_agents():
         agents.no_such_name  # noqa: B018
 
 
-def test_native_vec_env_is_a_clear_error_until_wired(tmp_path):
-    cfg = _config(tmp_path, "ppo", vec_env="native")
-    with pytest.raises(ValueError, match="vec_env = 'native'.*allowed now: 'auto', 'subproc', 'dummy', 'ray'"):
-        train(cfg)
-    assert not (tmp_path / "runs").exists()  # refused before anything was written
+def test_native_vec_env_trains_ppo_or_says_it_is_not_available(tmp_path):
+    from agents.training.envs import _native_available
+
+    cfg = _config(tmp_path, "ppo", vec_env="native", n_envs=2)
+    if not _native_available():  # before titan_env.vector and agents.vec_adapter land
+        with pytest.raises(ValueError, match="vec_env = 'native'.*not available yet.*allowed now: 'auto'"):
+            train(cfg)
+        assert not (tmp_path / "runs").exists()  # refused before anything was written
+        return
+    run = train(cfg)
+    assert yaml.safe_load((run / "config.yaml").read_text())["resolved"]["vec_env"] == "native"
+    assert json.loads((run / "agent.json").read_text())["num_timesteps"] == 128
+    with pytest.raises(ValueError, match="vec_env = 'native' with agent = 'residual'; allowed: only for 'ppo'"):
+        train(_config(tmp_path, "residual", vec_env="native"))
 
 
 @pytest.fixture(scope="module")

@@ -28,7 +28,7 @@ HYPERPARAMS_FILE = Path(__file__).resolve().parents[2] / "hyperparams" / "ppo.ym
 WINDS = WIND_NAMES
 STARTS = ("nominal", "random")
 # "auto": SubprocVecEnv when n_envs > 1, else DummyVecEnv; "ray": each env a Ray actor;
-# "native": the batched vector env of titan_env.vector (when it exists)
+# "native": the batched vector env of titan_env.vector through agents.vec_adapter (ppo only)
 VEC_ENVS = ("auto", "subproc", "dummy", "ray", "native")
 MAX_SEED = 999_000  # training envs use seed + i (i < n_envs <= MAX_ENVS) < EVAL_SEED
 MAX_ENVS = 256
@@ -64,7 +64,8 @@ class TrainConfig:
     resume: a checkpoint zip, a run directory or a saved agent directory to continue from.
     vec_env: "auto" (SubprocVecEnv when n_envs > 1, else DummyVecEnv), "subproc", "dummy", "ray"
         (each training env a Ray actor; needs ``ray``, uses a running Ray instance or starts a
-        local one) or "native" (the batched ``titan_env.vector`` env, once it exists).
+        local one) or "native" (ppo only: the batched ``titan_env.vector`` env through
+        ``agents.vec_adapter``, where they are installed).
     torch_threads: ``torch.set_num_threads`` for the learner process (None: torch's default).
         One thread is fastest for these small MLPs, and several threads spinning on a busy
         machine slowed PPO updates down ~6x in our measurements.

@@ -71,56 +71,76 @@ def _factory(config: TrainConfig, hp: Hyperparams, cells=None) -> EnvFactory:
     return EnvFactory(config.agent, hp.env_kwargs, config.prior, config.prior_kwargs, hp.residual_scale, cells)
 
 
+def _native_available() -> bool:
+    return all(importlib.util.find_spec(m) is not None for m in ("titan_env.vector", "agents.vec_adapter"))
+
+
 def resolve_vec_env(config: TrainConfig, hp: Hyperparams) -> str:
-    """The vector-env kind of the training envs ("auto" resolved); a kind whose package is missing
-    raises ``ValueError`` here, before anything is written."""
+    """The vector-env kind of the training envs ("auto" resolved); a kind that cannot run here
+    raises ``ValueError``, before anything is written."""
     kind = config.vec_env if config.vec_env != "auto" else ("subproc" if hp.n_envs > 1 else "dummy")
     if kind == "ray" and importlib.util.find_spec("ray") is None:
         raise ValueError("vec_env = 'ray' needs the ray package (pip install 'titan-parafoil[ray]')")
     if kind == "native":
-        if importlib.util.find_spec("titan_env.vector") is None:
+        if not _native_available():
             raise ValueError(
-                "vec_env = 'native': the batched vector env (titan_env.vector) is not available yet; "
-                "allowed now: 'auto', 'subproc', 'dummy', 'ray'"
+                "vec_env = 'native': the batched vector env (titan_env.vector, agents.vec_adapter) is not "
+                "available yet; allowed now: 'auto', 'subproc', 'dummy', 'ray'"
             )
-        # the hook: once titan_env.vector and its SB3 adapter land, build the adapter in
-        # make_train_env (kind "native") and return "native" here
-        raise ValueError(
-            "vec_env = 'native': titan_env.vector exists but train() is not wired to it yet "
-            "(agents/training/envs.py: resolve_vec_env, make_train_env); "
-            "allowed now: 'auto', 'subproc', 'dummy', 'ray'"
-        )
+        if config.agent != "ppo":
+            raise ValueError(
+                f"vec_env = 'native' with agent = {config.agent!r}; allowed: only for 'ppo' (the residual's prior "
+                "runs beside each single env: use 'subproc', 'dummy' or 'ray')"
+            )
     return kind
+
+
+def make_native_env(config: TrainConfig, hp: Hyperparams):
+    """The ``hp.n_envs`` training envs as one batched native vector env (SB3 adapter, VecMonitor),
+    env ``i`` seeded ``config.seed + i`` at the first reset, as make_vec_env seeds the others."""
+    from agents.vec_adapter import make_native_vec_env
+
+    venv = make_native_vec_env(hp.n_envs, **hp.env_kwargs)
+    venv.seed(config.seed)
+    return venv
 
 
 def make_train_env(config: TrainConfig, hp: Hyperparams):
     """The training VecEnv: ``hp.n_envs`` envs from :class:`EnvFactory`, each in a Monitor and
     seeded ``config.seed + i``, vectorised as ``config.vec_env`` says (SubprocVecEnv,
-    DummyVecEnv or :class:`~agents.training.ray_vec_env.RayVecEnv`), in VecNormalize when
-    configured."""
+    DummyVecEnv, :class:`~agents.training.ray_vec_env.RayVecEnv` or the native batched env), in
+    VecNormalize when configured."""
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
     kind = resolve_vec_env(config, hp)
-    if kind == "ray":
-        from .ray_vec_env import RayVecEnv
-
-        vec_env_cls = RayVecEnv
+    if kind == "native":
+        venv = make_native_env(config, hp)
     else:
-        vec_env_cls = SubprocVecEnv if kind == "subproc" else DummyVecEnv
-    venv = make_vec_env(_factory(config, hp), n_envs=hp.n_envs, seed=config.seed, vec_env_cls=vec_env_cls)
+        if kind == "ray":
+            from .ray_vec_env import RayVecEnv
+
+            vec_env_cls = RayVecEnv
+        else:
+            vec_env_cls = SubprocVecEnv if kind == "subproc" else DummyVecEnv
+        venv = make_vec_env(_factory(config, hp), n_envs=hp.n_envs, seed=config.seed, vec_env_cls=vec_env_cls)
     return VecNormalize(venv, **hp.normalize) if hp.normalize is not None else venv
 
 
 def make_eval_env(config: TrainConfig, hp: Hyperparams, cells=None):
-    """One env cycling through ``cells`` (default the paper's 13), rewards unnormalised."""
+    """One env cycling through ``cells`` (default the paper's 13), rewards unnormalised. Its
+    wrappers mirror the training env's (a VecMonitor beside the native env, whose batch is in one),
+    so that EvalCallback can copy the normalisation statistics over."""
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
 
     from titan_env import scenarios
 
     factory = _factory(config, hp, cells if cells is not None else scenarios.paper_cells())
-    venv = DummyVecEnv([lambda: Monitor(factory())])
+    if resolve_vec_env(config, hp) == "native":
+        venv = VecMonitor(DummyVecEnv([factory]))
+    else:
+        venv = DummyVecEnv([lambda: Monitor(factory())])
     if hp.normalize is None:
         return venv
     kw = dict(hp.normalize, norm_reward=False)
