@@ -24,6 +24,7 @@ import time
 
 from agents import available_policies
 from agents.training import (
+    AGENTS,
     TrainConfig,
     build_model,
     make_train_env,
@@ -58,7 +59,7 @@ def main(argv=None) -> int:
             print("note: no 'expert' policy registered yet (SCvx expert not available); using the unguided prior")
     hp_over = {"n_steps": a.n_steps, "batch_size": a.batch_size}
     runs = {}
-    for agent in ("ppo", "residual"):
+    for agent in AGENTS:
         cfg = TrainConfig(
             agent=agent,
             n_envs=a.n_envs,
