@@ -477,6 +477,11 @@ def test_ray_vec_env_matches_dummy_vec_env(local_ray):
     finally:
         dummy.close()
         remote.close()
+    remote.close()  # a second close is a no-op
+    with pytest.raises(ValueError, match="env_fns is empty"):
+        RayVecEnv([])
+    with pytest.raises(ValueError, match="num_cpus = -1"):
+        RayVecEnv([make], num_cpus=-1)
 
 
 def test_train_with_ray_vec_env(tmp_path, local_ray):
