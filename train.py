@@ -1,7 +1,7 @@
 """Train the PPO or the residual agent on TitanParafoil-v0 (see docs/agents.md).
 
     python train.py --agent residual --timesteps 500000 --seed 0 --n-envs 8 --wind titan --out runs/
-    python train.py --agent residual --prior unguided --timesteps 2048 --n-envs 2   # before the expert exists
+    python train.py --agent residual --prior unguided --timesteps 2048 --n-envs 2   # a quick smoke run
     python train.py --agent ppo --resume runs/ppo_s0_20250101-120000 --timesteps 3000000
 
 Hyperparameters come from hyperparams/ppo.yml (rl-zoo3 format; entry TitanParafoil-v0 for ppo,

@@ -1,6 +1,6 @@
 """Training speed: env steps per second of residual and pure-PPO training, in the same run.
 
-    python -m benchmarks.train_speed                       # prior = the SCvx expert when registered
+    python -m benchmarks.train_speed                       # prior = the SCvx expert
     python -m benchmarks.train_speed --prior unguided --n-envs 2 --n-steps 512 --timesteps 4096 --repeats 3
     python -m benchmarks.train_speed --prior-kwarg replan_interval=null   # the expert planning once per episode
 
@@ -22,7 +22,6 @@ import statistics
 import sys
 import time
 
-from agents import available_policies
 from agents.training import (
     AGENTS,
     TrainConfig,
@@ -36,7 +35,7 @@ from agents.training import (
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--prior", default=None, help="residual's prior (default: 'expert' if registered, else 'unguided')")
+    p.add_argument("--prior", default="expert", help="residual's prior, a registered policy (default: expert)")
     p.add_argument(
         "--prior-kwarg",
         action="append",
@@ -53,10 +52,6 @@ def main(argv=None) -> int:
     p.add_argument("--torch-threads", type=int, default=1, help="torch threads of the learner (0: torch's default)")
     a = p.parse_args(argv)
     prior = a.prior
-    if prior is None:
-        prior = "expert" if "expert" in available_policies() else "unguided"
-        if prior == "unguided":
-            print("note: no 'expert' policy registered yet (SCvx expert not available); using the unguided prior")
     hp_over = {"n_steps": a.n_steps, "batch_size": a.batch_size}
     runs = {}
     for agent in AGENTS:
