@@ -1,8 +1,11 @@
 """Training speed: env steps per second of residual and pure-PPO training, in the same run.
 
-    python benchmarks/train_speed.py                       # prior = the SCvx expert when registered
-    python benchmarks/train_speed.py --prior unguided --n-envs 2 --n-steps 512 --timesteps 4096 --repeats 3
-    python benchmarks/train_speed.py --prior-kwarg replan_interval=null   # the expert planning once per episode
+    python -m benchmarks.train_speed                       # prior = the SCvx expert
+    python -m benchmarks.train_speed --prior unguided --n-envs 2 --n-steps 512 --timesteps 4096 --repeats 3
+    python -m benchmarks.train_speed --prior-kwarg replan_interval=null   # the expert planning once per episode
+
+(from the repository root; ``python benchmarks/train_speed.py`` works too once the package is
+installed, ``pip install -e .``).
 
 Both agents train with the same n_envs, n_steps, batch size and epochs (the residual entry of
 hyperparams/ppo.yml with n_steps/batch_size overridden; the PPO entry likewise), on the same
@@ -18,12 +21,9 @@ import argparse
 import statistics
 import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from agents import available_policies
 from agents.training import (
+    AGENTS,
     TrainConfig,
     build_model,
     make_train_env,
@@ -35,7 +35,7 @@ from agents.training import (
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--prior", default=None, help="residual's prior (default: 'expert' if registered, else 'unguided')")
+    p.add_argument("--prior", default="expert", help="residual's prior, a registered policy (default: expert)")
     p.add_argument(
         "--prior-kwarg",
         action="append",
@@ -52,13 +52,9 @@ def main(argv=None) -> int:
     p.add_argument("--torch-threads", type=int, default=1, help="torch threads of the learner (0: torch's default)")
     a = p.parse_args(argv)
     prior = a.prior
-    if prior is None:
-        prior = "expert" if "expert" in available_policies() else "unguided"
-        if prior == "unguided":
-            print("note: no 'expert' policy registered yet (SCvx expert not available); using the unguided prior")
     hp_over = {"n_steps": a.n_steps, "batch_size": a.batch_size}
     runs = {}
-    for agent in ("ppo", "residual"):
+    for agent in AGENTS:
         cfg = TrainConfig(
             agent=agent,
             n_envs=a.n_envs,
