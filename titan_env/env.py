@@ -11,15 +11,18 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .core.dynamics import Model, control_step
-from .core.frames import enu_to_ned, ned_to_enu, quat_from_euler
+from .core.dynamics import control_step
+from .core.frames import ned_to_enu
 from .core.layout import OBS_BASE_DIM, OBS_BRAKES, OBS_WIND, OBS_WIND_DIM, R_N, V_N, state_to_obs
 from .core.params import AeroCoefficients, AtmosphereParams, IntegratorParams, VehicleParams
 from .core.validation import check_range
-from .core.wind import WindModel, make_wind
-from .scenarios import NOMINAL_R0_ENU, NOMINAL_V0_ENU
+from .core.wind import WindModel, make_wind, wind_sample
+from .start import check_start_airspeed, check_start_envelope, initial_state, model_for, vec3_or_none
 
 START_MODES = ("nominal", "random")
+
+
+TOUCHDOWN_TOLERANCE = 1e-6  # [m], |altitude| of a touchdown state (the root-find converges to 1e-10)
 
 
 class NumericalError(RuntimeError):
@@ -63,13 +66,23 @@ class RandomStart:
         check_range(self, "azimuth", 0.0, math.pi)
 
 
-def _vec3_or_none(value, name):
-    if value is None:
-        return None
-    v = np.asarray(value, dtype=float)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise ValueError(f"{name} = {value!r}; allowed: None or a finite 3-vector, ENU")
-    return tuple(float(c) for c in v)
+def _as_action(action) -> np.ndarray:
+    """The action as a contiguous float64 (2,) array; ValueError unless 2 finite real numbers."""
+    if type(action) is np.ndarray and action.dtype.kind == "f":
+        a = np.ascontiguousarray(action, dtype=np.float64).reshape(-1)
+    else:
+        try:
+            arr = None if isinstance(action, (str, bytes, dict)) else np.asarray(action)
+        except (TypeError, ValueError):
+            arr = None
+        if arr is None or arr.dtype.kind not in "iuf":
+            raise ValueError(f"action = {action!r} is not an array of real numbers; allowed: (2,) = [left, right]")
+        a = np.ascontiguousarray(arr, dtype=np.float64).reshape(-1)
+    if a.shape != (2,):
+        raise ValueError(f"action has shape {np.shape(action)}; allowed: (2,) = [left, right] in [-1, 1]")
+    if not (math.isfinite(a[0]) and math.isfinite(a[1])):
+        raise ValueError(f"action = {action!r} contains NaN or inf; allowed: finite values in [-1, 1]")
+    return a
 
 
 @dataclass(frozen=True)
@@ -110,11 +123,9 @@ class EnvConfig:
         ):
             if not isinstance(getattr(self, name), cls):
                 raise ValueError(f"{name} = {getattr(self, name)!r}; allowed: a {cls.__name__}")
-        object.__setattr__(self, "r0", _vec3_or_none(self.r0, "r0"))
-        object.__setattr__(self, "v0", _vec3_or_none(self.v0, "v0"))
-        r0 = self.r0 if self.r0 is not None else NOMINAL_R0_ENU
-        if r0[2] <= 0:
-            raise ValueError(f"r0 = {r0!r} starts at or below the ground; allowed: altitude r0[2] > 0")
+        object.__setattr__(self, "r0", vec3_or_none(self.r0, "r0", "m"))
+        object.__setattr__(self, "v0", vec3_or_none(self.v0, "v0", "m/s"))
+        check_start_envelope(self)
         make_wind(self.wind)  # validates the name or the object
 
     @classmethod
@@ -217,19 +228,17 @@ class TitanParafoilEnv(gym.Env):
         low = -high
         low[OBS_BRAKES], high[OBS_BRAKES] = 0.0, 1.0
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
-        self._model_cache: dict = {}
+        self._obs_low, self._obs_high = low[:OBS_BASE_DIM], high[:OBS_BASE_DIM]
         self._episode = self.config
         self._bind(self.config)
         self._x = None
+        self._ended: str | None = None
         self._renderer = None
 
     # -- configuration -------------------------------------------------------------------------
 
     def _bind(self, cfg: EnvConfig) -> None:
-        key = (cfg.vehicle, cfg.aero, cfg.atmosphere)
-        model = self._model_cache.get(key)
-        if model is None:
-            model = self._model_cache[key] = Model.build(cfg.vehicle, cfg.aero, cfg.atmosphere)
+        model = model_for(cfg.vehicle, cfg.aero, cfg.atmosphere)
         self.model = model
         self._p = model.p
         self._dt = cfg.integrator.dt
@@ -237,46 +246,39 @@ class TitanParafoilEnv(gym.Env):
         self._wind: WindModel = make_wind(cfg.wind) if isinstance(cfg.wind, str) else cfg.wind
         self._w = cfg.reward
 
+    def _episode_config(self, options) -> EnvConfig:
+        if options is None:
+            return self.config
+        if not isinstance(options, dict) or not all(isinstance(k, str) for k in options):
+            raise ValueError(f"options = {options!r}; allowed: None or a dict of EnvConfig fields by name")
+        cfg = EnvConfig.from_kwargs(self.config, **options) if options else self.config
+        if (cfg.wind_estimate_noise is None) != (self.config.wind_estimate_noise is None):
+            raise ValueError(
+                "options['wind_estimate_noise'] cannot switch the wind estimate on or off per "
+                "episode (it changes the observation space); set it in gym.make"
+            )
+        return cfg
+
     # -- gymnasium API ---------------------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        cfg = self.config
-        if options:
-            if not isinstance(options, dict):
-                raise ValueError(f"options = {options!r}; allowed: None or a dict of EnvConfig fields")
-            cfg = EnvConfig.from_kwargs(self.config, **options)
-            if (cfg.wind_estimate_noise is None) != (self.config.wind_estimate_noise is None):
-                raise ValueError(
-                    "options['wind_estimate_noise'] cannot switch the wind estimate on or off per "
-                    "episode (it changes the observation space); set it in gym.make"
-                )
+        self._x = None  # a reset that raises leaves no episode to step
+        cfg = self._episode_config(options)
         self._episode = cfg
         self._bind(cfg)
         rng = self.np_random
-        r0 = np.array(cfg.r0, dtype=float) if cfg.r0 is not None else cfg.r0_scale * NOMINAL_R0_ENU
-        v0 = np.array(cfg.v0, dtype=float) if cfg.v0 is not None else cfg.v0_scale * NOMINAL_V0_ENU
-        if cfg.start == "random":
-            rs = cfg.random_start
-            sr, sv = rng.uniform(rs.scale_low, rs.scale_high, 2)
-            ang = rng.uniform(-rs.azimuth, rs.azimuth)
-            c, s = math.cos(ang), math.sin(ang)
-            rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-            r0 = rot @ (sr * (np.array(cfg.r0) if cfg.r0 is not None else NOMINAL_R0_ENU))
-            v0 = rot @ (sv * (np.array(cfg.v0) if cfg.v0 is not None else NOMINAL_V0_ENU))
+        x, r0, v0 = initial_state(cfg, rng)
         # Separate streams for the wind and the observation noise, both from the env's RNG.
         wind_seed, noise_seed = rng.integers(0, 2**63 - 1, size=2)
         self._wind.reset(np.random.default_rng(int(wind_seed)))
         self._noise_rng = np.random.default_rng(int(noise_seed))
-        x = np.zeros(15)
-        x[R_N] = enu_to_ned(r0)
-        x[V_N] = enu_to_ned(v0)
-        x[6:10] = quat_from_euler(0.0, 0.0, math.atan2(v0[0], v0[1]))  # level, heading along v0
-        self._x = x
+        self._cur_wind = wind_sample(self._wind, 0.0, r0)
+        check_start_airspeed(cfg, v0, self._cur_wind)
         self._t = 0.0
         self._effort = 0.0
-        self._done = False
-        self._cur_wind = self._wind.velocity(0.0, r0)
+        self._ended = None
+        self._x = x
         if self.render_mode is not None:
             self._history = [(0.0, x.copy())]
         return self._obs(), self._info()
@@ -284,26 +286,19 @@ class TitanParafoilEnv(gym.Env):
     def step(self, action):
         if self._x is None:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (2,):
-            raise ValueError(f"action has shape {np.shape(action)}; allowed: (2,) = [left, right] in [-1, 1]")
-        if not (math.isfinite(a[0]) and math.isfinite(a[1])):
-            raise ValueError(f"action = {action!r} contains NaN or inf; allowed: finite values in [-1, 1]")
-        x = self._x
+        if self._ended is not None:
+            raise RuntimeError(f"the episode has ended ({self._ended} at t = {self._t:.3f} s); call reset() first")
+        a = _as_action(action)
+        self._ended = "stopped by an error"  # until this step completes
         obs = np.empty(self.observation_space.shape, dtype=np.float32)
-        x_new, elapsed, touched, finite, effort = control_step(x, a, self._cur_wind, self._p, self._dt, self._nsub, obs)
-        if not finite:
-            raise NumericalError(
-                f"non-finite state at t = {self._t + elapsed:.3f} s after action {a.tolist()} "
-                f"from state {x.tolist()} with wind {self._cur_wind.tolist()}"
-            )
+        x_new, elapsed, touched, effort = self._advance(a, obs)
         self._x = x_new
         self._t += elapsed
         self._effort += effort
         reward = -self._w.control_effort * effort
         r_enu = ned_to_enu(x_new[R_N])
         if not touched:
-            self._cur_wind = self._wind.velocity(self._t, r_enu)
+            self._cur_wind = wind_sample(self._wind, self._t, r_enu)
         info = self._info(r_enu)
         if touched:
             r_enu[2] = 0.0
@@ -314,11 +309,38 @@ class TitanParafoilEnv(gym.Env):
         if self._episode.wind_estimate_noise is not None:
             obs[OBS_WIND] = self._wind_estimate()
         truncated = (not touched) and self._t >= self._episode.max_time - 1e-9
+        self._ended = "terminated" if touched else ("truncated" if truncated else None)
         if self.render_mode is not None:
             self._history.append((self._t, x_new.copy()))
             if self.render_mode == "human":
                 self.render()
-        return obs, float(reward), bool(touched), bool(truncated), info
+        return obs, float(reward), touched, bool(truncated), info
+
+    def _advance(self, a: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, float, bool, float]:
+        """One control step of the compiled core; NumericalError unless the result is a valid state."""
+        x = self._x
+        try:
+            x_new, elapsed, touched, finite, effort = control_step(
+                x, a, self._cur_wind, self._p, self._dt, self._nsub, obs
+            )
+        except ZeroDivisionError:  # zero airspeed inside the aerodynamics
+            x_new, elapsed, touched, finite, effort = x, 0.0, False, False, 0.0
+        if finite and touched and abs(x_new[2]) > TOUCHDOWN_TOLERANCE:
+            problem = f"a false ground crossing (altitude {-x_new[2]:.4g} m)"
+        elif finite and not (
+            np.all(obs[:OBS_BASE_DIM] >= self._obs_low) and np.all(obs[:OBS_BASE_DIM] <= self._obs_high)
+        ):
+            problem = "a state outside the observation bounds"
+        elif not finite:
+            problem = "a non-finite state"
+        else:
+            return x_new, elapsed, bool(touched), effort
+        raise NumericalError(
+            f"the integration diverged: {problem} at t = {self._t + elapsed:.3f} s after action {a.tolist()} "
+            f"from state {x.tolist()} with wind {self._cur_wind.tolist()} (ENU). The flight left the envelope "
+            "the fixed-step RK4 follows (titan_env.start: airspeed * dt/substeps <= 1 m at surface density); "
+            "use more integrator.substeps or a gentler wind"
+        )
 
     # -- helpers ---------------------------------------------------------------------------------
 

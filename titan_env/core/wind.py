@@ -40,11 +40,33 @@ class NoWind(WindModel):
     """Still air."""
 
 
-def _vec3(value, what: str) -> np.ndarray:
-    v = np.asarray(value, dtype=float)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise ValueError(f"{what} = {value!r}; allowed: a finite 3-vector [m/s], ENU")
-    return v
+def real_vec3(value, what: str, unit: str = "m/s") -> np.ndarray:
+    """``value`` as a float64 (3,) array; ValueError naming ``what`` unless it is a finite real 3-vector.
+
+    Strings, booleans, complex numbers, None and ragged or nested sequences are refused (numpy would
+    convert some of them silently).
+    """
+    try:
+        v = None if isinstance(value, (str, bytes, dict)) else np.asarray(value)
+    except (ValueError, TypeError):
+        v = None
+    if v is None or v.dtype.kind not in "iuf" or v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{what} = {value!r}; allowed: a finite real 3-vector [{unit}], ENU")
+    return v.astype(np.float64)
+
+
+def wind_sample(model, t: float, r_enu: np.ndarray) -> np.ndarray:
+    """``model.velocity(t, r_enu)`` checked at the boundary: a float64 (3,) array [m/s], ENU.
+
+    A user model returning anything but a finite real 3-vector raises ValueError naming the model, the
+    time and the value (not a numba error later). The common case (a float64 (3,) array) costs a few
+    hundred nanoseconds.
+    """
+    w = model.velocity(t, r_enu)
+    if type(w) is np.ndarray and w.dtype == np.float64 and w.shape == (3,):
+        if math.isfinite(w[0]) and math.isfinite(w[1]) and math.isfinite(w[2]):
+            return w
+    return real_vec3(w, f"wind {model!r}.velocity(t={t:g} s, r_enu={np.asarray(r_enu).tolist()})")
 
 
 @dataclass(frozen=True)
@@ -55,7 +77,9 @@ class ConstantWind(WindModel):
     name = "constant"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "velocity_enu", tuple(_vec3(self.velocity_enu, "ConstantWind.velocity_enu")))
+        object.__setattr__(
+            self, "velocity_enu", tuple(float(c) for c in real_vec3(self.velocity_enu, "ConstantWind.velocity_enu"))
+        )
 
     def velocity(self, t: float, r_enu: np.ndarray) -> np.ndarray:
         return np.array(self.velocity_enu)
