@@ -145,7 +145,7 @@ def envelope(substeps: list[int]) -> None:
     dirs = [d / np.linalg.norm(d) for d in dirs]
     commands = [np.array(u, float) for u in ([0, 0], [1, 1], [1, 0], [0.5, 0.5])]
     r0 = titan_env.scenarios.NOMINAL_R0_ENU
-    speeds = (10, 15, 20, 25, 30, 35, 40, 45, 50, 55, 60, 70, 80, 100)
+    speeds = (10, 15, 20, 25, 30, 35, 40, 45, 50, 55, 60, 70, 80, 100, 120, 150)
     for ns in substeps:
         h = IntegratorParams().dt / ns
         fails = []

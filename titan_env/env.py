@@ -13,7 +13,15 @@ from gymnasium import spaces
 
 from .core.dynamics import control_step
 from .core.frames import ned_to_enu
-from .core.layout import OBS_BASE_DIM, OBS_BRAKES, OBS_WIND, OBS_WIND_DIM, R_N, V_N, state_to_obs
+from .core.layout import (
+    OBS_BASE_DIM,
+    OBS_BRAKES,
+    OBS_WIND,
+    OBS_WIND_DIM,
+    R_N,
+    V_N,
+    state_to_obs,
+)
 from .core.params import AeroCoefficients, AtmosphereParams, IntegratorParams, VehicleParams
 from .core.validation import check_range
 from .core.wind import WindModel, make_wind, wind_sample
@@ -22,6 +30,8 @@ from .start import check_start_airspeed, check_start_envelope, initial_state, mo
 START_MODES = ("nominal", "random")
 
 
+_POSITION_BOUND = 1e5  # [m], observation bound of each position component
+_RATE_BOUND = 1e3  # [m/s], [rad/s], observation bound of each velocity and body-rate component
 TOUCHDOWN_TOLERANCE = 1e-6  # [m], |altitude| of a touchdown state (the root-find converges to 1e-10)
 
 
@@ -158,7 +168,9 @@ class TitanParafoilEnv(gym.Env):
 
     Each brake follows its command through a first-order lag (``vehicle.brake_time_constant``,
     0.3 s). delta_s = (delta_r + delta_l)/2 and delta_a = delta_r - delta_l (eqs. 9-10). Values
-    outside [-1, 1] are clipped; NaN or inf raise ``ValueError``.
+    outside [-1, 1] are clipped. Any array-like of 2 real numbers is accepted (shape (2,), (1, 2) or
+    (2, 1)); NaN or inf, another size, and anything not real (strings, complex numbers, booleans,
+    dicts, None) raise ``ValueError``.
 
     ## Observation space
     ``Box(float32)`` of shape (15,), or (17,) with ``wind_estimate_noise`` set:
@@ -184,15 +196,39 @@ class TitanParafoilEnv(gym.Env):
     w_u = 0.01 1/s, w_miss = 1 1/m, w_speed = 0.1 s/m.
 
     ## Starting state
-    ``start="nominal"``: r0 = r0_scale * [9, -7, 183] m and v0 = v0_scale * [9, 0, -8] m/s, unless
-    ``r0``/``v0`` are given explicitly (ENU). ``start="random"`` draws the scales and an azimuth
-    rotation from ``RandomStart`` (training distribution covering the sensitivity grid). Attitude
-    level, heading along the horizontal velocity, omega = 0, brakes released.
+    The base start is ``r0`` as given (ENU), else r0 = r0_scale * [9, -7, 183] m; likewise ``v0``,
+    else v0 = v0_scale * [9, 0, -8] m/s. ``start="nominal"`` starts there. ``start="random"`` (the
+    training distribution, ``RandomStart``) multiplies the base position and velocity by two random
+    scales (0.75-1.25) and rotates both about the target by a random azimuth (within 15 deg).
+    Attitude level, heading along the horizontal velocity, omega = 0, brakes released.
+
+    ## Envelope
+    Starts must lie inside the envelope the simulator is valid in (``titan_env.start``), with the
+    random start's largest scale counted:
+
+    ========================= ===================================================================
+    quantity                  allowed
+    ========================= ===================================================================
+    altitude                  (0, 1e4] m
+    horizontal distance       <= 1e4 m from the target
+    start airspeed |v0 - w|   [0.5, 40] m/s at the defaults; the upper bound is
+                              1 m / h * 5.43 kg/m^3 / rho_surface with h = dt / substeps the RK4
+                              substep (fixed-step RK4 fails first at 1.25-1.5 m / h,
+                              ``python benchmarks/fuzz.py --envelope``)
+    ========================= ===================================================================
+
+    Position and ground speed are checked by ``gym.make`` and ``reset(options=...)``, the airspeed
+    (which needs the episode's wind) by ``reset``; outside, they raise ``ValueError`` naming the
+    envelope. Inside it, the observation stays within ``observation_space``.
 
     ## Episode end
-    ``terminated`` at touchdown (altitude 0, interpolated within the RK4 substep). ``truncated``
-    when the simulated time reaches ``max_time`` (200 s). A non-finite state raises
-    ``NumericalError``.
+    ``terminated`` at touchdown: the state reaches altitude 0 (found within the RK4 substep to
+    1e-10 m; observation and info agree, info's altitude is exactly 0). ``truncated`` when the
+    simulated time reaches ``max_time`` (200 s). After either, ``step`` raises ``RuntimeError``
+    until ``reset()`` is called. If the integration diverges (a non-finite state, a state outside
+    the observation bounds, or a ground crossing the root-find cannot confirm; possible only when a
+    wind drives the flight out of the envelope mid-episode), ``step`` raises ``NumericalError``
+    instead of reporting a touchdown.
 
     ## Info
     Always: ``position_enu`` (3,) [m], ``velocity_enu`` (3,) [m/s], ``time`` [s]. At touchdown also:
@@ -205,11 +241,20 @@ class TitanParafoilEnv(gym.Env):
     Keywords of ``gym.make`` and of ``reset(options=...)``: the fields of ``EnvConfig``
     (``wind`` = "none" | "constant" | "shear" | "titan" | a wind model object, ``r0_scale``,
     ``v0_scale``, ``r0``, ``v0``, ``start``, ``vehicle``, ``aero``, ``atmosphere``, ``integrator``,
-    ``reward``, ``max_time``, ``wind_estimate_noise``). Unknown names or invalid values raise
-    ``ValueError``.
+    ``reward``, ``max_time``, ``wind_estimate_noise``). ``options`` is None or a dict (per-episode
+    values; they do not persist). Unknown names, values of the wrong type (strings for numbers,
+    complex numbers, vectors of the wrong shape) or out of range raise ``ValueError``. A wind model
+    object needs ``reset(rng)`` and ``velocity(t, r_enu)``; each velocity it returns must be a
+    finite real 3-vector [m/s] ENU, else ``step``/``reset`` raise ``ValueError`` naming the model.
 
     ## Version history
     * v0: initial release.
+    * v0, reliability revision (issue 11): the envelope above is enforced, malformed actions,
+      options and wind samples raise ``ValueError``, stepping an ended episode raises, divergence
+      raises ``NumericalError`` (it used to end as a false touchdown), and ``start="random"``
+      multiplies the user's scales (it used to ignore r0_scale/v0_scale). Every accepted
+      configuration gives the same episodes as before, except ``start="random"`` with r0_scale or
+      v0_scale != 1.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
@@ -223,12 +268,17 @@ class TitanParafoilEnv(gym.Env):
         n = OBS_BASE_DIM + (OBS_WIND_DIM if self.config.wind_estimate_noise is not None else 0)
         # Finite physical bounds, far beyond anything a flight reaches.
         high = np.array(
-            [1e5] * 3 + [1e3] * 3 + [1.0] * 4 + [1e3] * 3 + [1.0] * 2 + [1e3] * (n - OBS_BASE_DIM), dtype=np.float32
+            [_POSITION_BOUND] * 3
+            + [_RATE_BOUND] * 3
+            + [1.0] * 4
+            + [_RATE_BOUND] * 3
+            + [1.0] * 2
+            + [1e3] * (n - OBS_BASE_DIM),
+            dtype=np.float32,
         )
         low = -high
         low[OBS_BRAKES], high[OBS_BRAKES] = 0.0, 1.0
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
-        self._obs_low, self._obs_high = low[:OBS_BASE_DIM], high[:OBS_BASE_DIM]
         self._episode = self.config
         self._bind(self.config)
         self._x = None
@@ -325,14 +375,12 @@ class TitanParafoilEnv(gym.Env):
             )
         except ZeroDivisionError:  # zero airspeed inside the aerodynamics
             x_new, elapsed, touched, finite, effort = x, 0.0, False, False, 0.0
-        if finite and touched and abs(x_new[2]) > TOUCHDOWN_TOLERANCE:
-            problem = f"a false ground crossing (altitude {-x_new[2]:.4g} m)"
-        elif finite and not (
-            np.all(obs[:OBS_BASE_DIM] >= self._obs_low) and np.all(obs[:OBS_BASE_DIM] <= self._obs_high)
-        ):
-            problem = "a state outside the observation bounds"
-        elif not finite:
+        if not finite:
             problem = "a non-finite state"
+        elif touched and abs(x_new[2]) > TOUCHDOWN_TOLERANCE:
+            problem = f"a false ground crossing (altitude {-x_new[2]:.4g} m)"
+        elif not self._inside_bounds(obs):
+            problem = "a state outside the observation bounds"
         else:
             return x_new, elapsed, bool(touched), effort
         raise NumericalError(
@@ -343,6 +391,29 @@ class TitanParafoilEnv(gym.Env):
         )
 
     # -- helpers ---------------------------------------------------------------------------------
+
+    @staticmethod
+    def _inside_bounds(obs: np.ndarray) -> bool:
+        """Whether the observation's first 15 entries lie in the observation space (plain floats, fast)."""
+        px, py, pz, vx, vy, vz, q0, q1, q2, q3, ox, oy, oz, dl, dr = obs[:OBS_BASE_DIM].tolist()
+        P, R = _POSITION_BOUND, _RATE_BOUND
+        return (
+            -P <= px <= P
+            and -P <= py <= P
+            and -P <= pz <= P
+            and -R <= vx <= R
+            and -R <= vy <= R
+            and -R <= vz <= R
+            and -1.0 <= q0 <= 1.0
+            and -1.0 <= q1 <= 1.0
+            and -1.0 <= q2 <= 1.0
+            and -1.0 <= q3 <= 1.0
+            and -R <= ox <= R
+            and -R <= oy <= R
+            and -R <= oz <= R
+            and 0.0 <= dl <= 1.0
+            and 0.0 <= dr <= 1.0
+        )
 
     def _obs(self) -> np.ndarray:
         base = state_to_obs(self._x)

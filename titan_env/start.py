@@ -12,8 +12,10 @@ again at ``reset`` once the wind is known):
   stays stable: its fastest modes (aerodynamic damping and pitch/roll stiffness) have rates about
   proportional to density times airspeed, so the bound is speed * h * rho_surface / 5.43 kg/m^3 <=
   ``STABLE_STEP_LENGTH`` = 1 m with h = dt / substeps the RK4 substep: 40 m/s at the defaults
-  (h = 0.025 s). ``python benchmarks/fuzz.py --envelope`` measures the first failures at speed * h
-  = 1.25 m (50 m/s at h = 0.025 s; 100 m/s at 0.0125 s), so the bound keeps a 20 % margin.
+  (h = 0.025 s). ``python benchmarks/fuzz.py --envelope`` (27 directions x 4 fixed commands, still
+  air) finds the first failures at speed * h = 1.5 m (h = 0.1 s: 15 m/s), 1.25 m (0.05 s: 25 m/s),
+  1.25 m (0.025 s: 50 m/s) and 1.5 m (0.0125 s: 120 m/s), none below, so the bound keeps a margin
+  of at least 20 %.
 
 With ``start="random"`` the worst case of the random scales counts (the largest scale times the
 user's scale), so a config whose random starts could leave the envelope is refused up front.
