@@ -5,6 +5,10 @@ The 10^5-step fuzz run is ``python benchmarks/fuzz.py``; the test below runs the
 
 import importlib.util
 import math
+import subprocess
+import sys
+import time
+import types
 from pathlib import Path
 
 import gymnasium as gym
@@ -258,3 +262,84 @@ def test_bounded_fuzz_finds_no_fault():
     assert counts["refused_starts"] > 0  # the fuzzer does probe outside the envelope
     faults = {k: v for k, v in counts.items() if k.startswith("fault")}
     assert sum(faults.values()) == 0, faults
+
+
+# -- issue 10 item 4: the first run announces the compilation ----------------------------------
+
+TOY_KERNEL = """
+import numba
+
+@numba.njit(cache=True)
+def twice(x):
+    return 2.0 * x
+"""
+
+WARMUP_SCRIPT = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import toy_kernel
+from titan_env.core.warmup import ensure_compiled
+report = ensure_compiled(announce=lambda m: print("ANNOUNCED:", m), kernels=[(toy_kernel.twice, (1.5,))])
+print("COMPILED:", ",".join(report.compiled))
+"""
+
+
+def test_warmup_announces_only_when_the_cache_is_cold(tmp_path):
+    from titan_env.core.warmup import COMPILE_MESSAGE
+
+    (tmp_path / "toy_kernel.py").write_text(TOY_KERNEL)
+
+    def run():
+        res = subprocess.run(
+            [sys.executable, "-c", WARMUP_SCRIPT, str(tmp_path)], capture_output=True, text=True, timeout=120
+        )
+        assert res.returncode == 0, res.stderr
+        return res.stdout
+
+    cold = run()
+    assert cold.count("ANNOUNCED:") == 1 and COMPILE_MESSAGE in cold and "COMPILED: twice" in cold
+    warm = run()
+    assert "ANNOUNCED:" not in warm and "COMPILED: \n" in warm
+    (tmp_path / "toy_kernel.py").write_text(TOY_KERNEL + "\n# edited: the cache is stale\n")
+    stale = run()
+    assert stale.count("ANNOUNCED:") == 1 and "COMPILED: twice" in stale
+
+
+class SlowKernel:
+    """Stands in for a dispatcher whose cache index looks fresh but whose loading takes long."""
+
+    __name__ = "slow"
+    signatures = ("already",)
+
+    def __init__(self):
+        self.stats = types.SimpleNamespace(cache_misses={})
+
+    def __call__(self, seconds):
+        time.sleep(seconds)
+
+
+def test_warmup_announces_a_slow_load_after_a_delay(monkeypatch):
+    from titan_env.core import warmup
+
+    monkeypatch.setattr(warmup, "ANNOUNCE_AFTER", 0.2)
+    said = []
+    report = warmup.ensure_compiled(announce=said.append, kernels=[(SlowKernel(), (0.6,))])
+    assert said == [warmup.COMPILE_MESSAGE] and report.announced
+    said.clear()
+    report = warmup.ensure_compiled(announce=said.append, kernels=[(SlowKernel(), (0.0,))])
+    time.sleep(0.3)
+    assert said == [] and not report.announced
+
+
+def test_warmup_covers_the_env_kernels():
+    from titan_env.core import dynamics
+    from titan_env.core.warmup import ensure_compiled
+
+    ensure_compiled(announce=None)
+    kernels = [getattr(dynamics, n) for n in ("control_step", "integrate", "rk4_step", "derivative")]
+    before = [len(k.signatures) for k in kernels]
+    assert all(before)
+    env = gym.make(ENV_ID, wind="titan", start="random")
+    env.reset(seed=0)
+    fly(env, action=(0.3, -0.2))
+    assert [len(k.signatures) for k in kernels] == before  # the env needed no new compilation
