@@ -98,6 +98,21 @@ def test_divergence_mid_episode_is_a_numerical_error_not_a_touchdown():
     env.reset(seed=0)
     with pytest.raises(NumericalError, match=r"envelope"):
         fly(env)
+    with pytest.raises(RuntimeError, match=r"reset\(\)"):  # no stepping on from a diverged state
+        env.step(np.zeros(2))
+
+
+def test_zero_division_in_the_kernel_is_a_numerical_error(monkeypatch):
+    import titan_env.env
+
+    def zero_airspeed(*args):
+        raise ZeroDivisionError("division by zero")
+
+    env = gym.make(ENV_ID, wind="none")
+    env.reset(seed=0)
+    monkeypatch.setattr(titan_env.env, "control_step", zero_airspeed)
+    with pytest.raises(NumericalError, match="zero airspeed"):
+        env.step(np.zeros(2))
 
 
 def test_zero_airspeed_start_is_refused():
@@ -205,7 +220,7 @@ def test_random_start_multiplies_the_user_scales():
     assert max(speeds) <= 2 * rs.scale_high * nominal_speed + 1e-3 and max(speeds) > 2 * nominal_speed
 
 
-@pytest.mark.parametrize("options", [[], 0, "r0_scale=2", (("r0_scale", 2.0),)])
+@pytest.mark.parametrize("options", [[], 0, "r0_scale=2", (("r0_scale", 2.0),), {1: 2.0}])
 def test_options_must_be_none_or_a_dict(options):
     env = gym.make(ENV_ID)
     with pytest.raises(ValueError, match="options"):

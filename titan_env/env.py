@@ -373,9 +373,11 @@ class TitanParafoilEnv(gym.Env):
             x_new, elapsed, touched, finite, effort = control_step(
                 x, a, self._cur_wind, self._p, self._dt, self._nsub, obs
             )
-        except ZeroDivisionError:  # zero airspeed inside the aerodynamics
-            x_new, elapsed, touched, finite, effort = x, 0.0, False, False, 0.0
-        if not finite:
+        except ZeroDivisionError:
+            x_new, elapsed, touched, finite, effort = x, 0.0, False, None, 0.0
+        if finite is None:
+            problem = "a division by zero in the aerodynamics (zero airspeed)"
+        elif not finite:
             problem = "a non-finite state"
         elif touched and abs(x_new[2]) > TOUCHDOWN_TOLERANCE:
             problem = f"a false ground crossing (altitude {-x_new[2]:.4g} m)"
