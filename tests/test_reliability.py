@@ -358,3 +358,14 @@ def test_warmup_covers_the_env_kernels():
     env.reset(seed=0)
     fly(env, action=(0.3, -0.2))
     assert [len(k.signatures) for k in kernels] == before  # the env needed no new compilation
+
+
+def test_the_core_imports_no_gymnasium_cvxpy_or_torch():
+    import ast
+
+    core = Path(titan_env.__file__).parent / "core"
+    for path in sorted(core.glob("*.py")):
+        tree = ast.parse(path.read_text())
+        names = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        names |= {n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+        assert not names & {"gymnasium", "cvxpy", "torch", "agents", "guidance"}, (path.name, names)
