@@ -128,5 +128,5 @@ def check_start_airspeed(cfg, v0: np.ndarray, wind_enu: np.ndarray) -> None:
 
 @functools.lru_cache(maxsize=MODEL_CACHE_SIZE)
 def model_for(vehicle, aero, atmosphere) -> Model:
-    """``Model.build`` behind a small LRU cache (frozen parameter sets are the key; a build costs ~0.1 ms)."""
+    """``Model.build`` behind a small LRU cache (the frozen parameter sets are the key)."""
     return Model.build(vehicle, aero, atmosphere)

@@ -27,7 +27,7 @@ from . import dynamics as d
 from .frames import enu_to_ned, quat_from_euler
 
 COMPILE_MESSAGE = "compiling the simulator, first run only, about a minute"
-ANNOUNCE_AFTER = 5.0  # [s]; loading every core kernel from a warm cache took 1.4 s on a busy 2-core machine
+ANNOUNCE_AFTER = 5.0  # [s]; a warm load of the core kernels: ensure_compiled().seconds = 1.4 s on a busy 2-core box
 
 
 @dataclass(frozen=True)
