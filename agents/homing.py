@@ -38,10 +38,14 @@ Nothing is read from the environment except its control step.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, fields
 
 import numpy as np
+
+from titan_env.core.dynamics import Model
+from titan_env.core.trim import steady_flight
 
 
 def _wrap(angle: float) -> float:
@@ -65,15 +69,45 @@ def _along(course: float) -> np.ndarray:
     return np.array((math.sin(course), math.cos(course)))
 
 
+#: The HomingParams fields derived from the model when left at None (vehicle_figures).
+MODEL_FIGURES = ("glide_ratio_trim", "glide_ratio_brakes", "glide_ratio_turn", "turn_radius")
+#: Altitude [m] of the trim solve behind the derived figures: about the middle of the paper's 183 m descent.
+FIGURES_ALTITUDE = 100.0
+
+
+@functools.lru_cache(maxsize=16)
+def _figures(vehicle, aero, atmosphere) -> tuple[float, float, float, float]:
+    model = Model.build(vehicle, aero, atmosphere)
+    trim = steady_flight(model, (0.0, 0.0), FIGURES_ALTITUDE)
+    brakes = steady_flight(model, (1.0, 1.0), FIGURES_ALTITUDE)
+    turn = steady_flight(model, (0.0, 1.0), FIGURES_ALTITUDE)
+    return trim.glide_ratio, brakes.glide_ratio, turn.glide_ratio, turn.turn_radius
+
+
+def vehicle_figures(model: Model | None = None) -> dict[str, float]:
+    """The planning figures of :class:`HomingParams` from a model's trim (default model if None):
+    glide ratios with brakes released, full symmetric brakes and in a full one-sided turn, and that
+    turn's radius [m], all at ``FIGURES_ALTITUDE`` in still air."""
+    model = model if model is not None else Model.build()
+    return dict(zip(MODEL_FIGURES, _figures(model.vehicle, model.aero, model.atmosphere)))
+
+
 @dataclass(frozen=True)
 class HomingParams:
     """Parameters of :class:`HomingPolicy` (defaults tuned for the nominal Titan vehicle).
 
-    Vehicle model used for planning:
+    Vehicle model used for planning (``None``, the default: derived from the environment's model by
+    :func:`vehicle_figures`, the trim solve ``titan_env.core.trim.steady_flight`` at
+    ``FIGURES_ALTITUDE``, so that a change of the physics retunes them):
     glide_ratio_trim: horizontal/vertical airspeed ratio, brakes released [-];
     glide_ratio_brakes: the same with full symmetric brakes [-];
     glide_ratio_turn: the same in a full one-sided brake turn [-];
-    turn_radius: radius of a full one-sided brake turn [m];
+    turn_radius: radius of a full one-sided brake turn [m] (derived: the model's steady full-turn
+    radius times ``turn_radius_margin``);
+    turn_radius_margin: factor [-] on the model's steady full-turn radius when ``turn_radius`` is
+    derived. The flown turn is wider than the steady one (roll-in, the turn-in spiral): 1.075 is the
+    former hand-set 28 m over today's model radius (26.05 m at 100 m); on the paper cells in still air
+    it gives a mean miss of 3.4 m against 4.6 m with 1.0 (benchmarks/model_sensitivity.py);
     turn_entry_time: time from a full turn command to the fully developed turn [s].
 
     Pattern:
@@ -101,10 +135,11 @@ class HomingParams:
     dt: control step [s], used when the environment does not tell it.
     """
 
-    glide_ratio_trim: float = 1.29
-    glide_ratio_brakes: float = 1.11
-    glide_ratio_turn: float = 1.10
-    turn_radius: float = 28.0
+    glide_ratio_trim: float | None = None
+    glide_ratio_brakes: float | None = None
+    glide_ratio_turn: float | None = None
+    turn_radius: float | None = None
+    turn_radius_margin: float = 1.075
     turn_entry_time: float = 4.0
     still_air_final_course: float = -math.pi / 2
     wind_min: float = 0.2
@@ -125,9 +160,10 @@ class HomingParams:
     def __post_init__(self) -> None:
         ranges = {
             "glide_ratio_trim": (0.1, 10.0),
-            "glide_ratio_brakes": (0.1, self.glide_ratio_trim),
+            "glide_ratio_brakes": (0.1, self.glide_ratio_trim if self.glide_ratio_trim is not None else 10.0),
             "glide_ratio_turn": (0.1, 10.0),
             "turn_radius": (1.0, 1e3),
+            "turn_radius_margin": (0.5, 2.0),
             "turn_entry_time": (0.0, 100.0),
             "still_air_final_course": (-2 * math.pi, 2 * math.pi),
             "wind_min": (1e-3, 10.0),
@@ -148,6 +184,8 @@ class HomingParams:
         for f in fields(self):
             lo, hi = ranges[f.name]
             v = getattr(self, f.name)
+            if v is None and f.name in MODEL_FIGURES:
+                continue  # derived from the model when the policy is built
             if not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
                 raise ValueError(f"HomingParams.{f.name} = {v!r}; allowed: a number in [{lo}, {hi}]")
 
@@ -169,10 +207,15 @@ class HomingPolicy:
             if unknown:
                 raise ValueError(f"unknown HomingPolicy option(s) {unknown}; allowed: {sorted(allowed)}")
             base = HomingParams(**{**{f.name: getattr(base, f.name) for f in fields(base)}, **overrides})
+        values = {f.name: getattr(base, f.name) for f in fields(base)}
         dt = _env_dt(env)
         if dt is not None and "dt" not in overrides:
-            base = HomingParams(**{**{f.name: getattr(base, f.name) for f in fields(base)}, "dt": dt})
-        self.params = base
+            values["dt"] = dt
+        if any(values[name] is None for name in MODEL_FIGURES):
+            derived = vehicle_figures(_env_model(env))
+            derived["turn_radius"] *= values["turn_radius_margin"]
+            values.update({name: derived[name] for name in MODEL_FIGURES if values[name] is None})
+        self.params = HomingParams(**values)
         self.env = env
         self.reset()
 
@@ -328,6 +371,12 @@ class HomingPolicy:
 
 def _new_memory() -> dict:
     return {"wind": np.zeros(2), "prev_vz": None, "airspeed": None}
+
+
+def _env_model(env) -> Model | None:
+    """The environment's model (None: no environment, the default model is used)."""
+    base = getattr(env, "unwrapped", env)
+    return getattr(base, "model", None)
 
 
 def _env_dt(env) -> float | None:

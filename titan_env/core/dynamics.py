@@ -48,7 +48,8 @@ P_MF = 54
 P_IF = 63
 P_G0 = 72  # 6x6 generalized mass, constant part (row-major)
 P_G1 = 108  # 6x6 generalized mass, part per unit density
-N_PARAMS = 144
+P_MUNK = 144  # 1: the Munk moment of the apparent mass is on
+N_PARAMS = 145
 
 
 @dataclass(frozen=True)
@@ -88,6 +89,7 @@ class Model:
         p[P_SINMU] = math.sin(vehicle.rigging_angle)
         p[P_TAU] = vehicle.brake_time_constant
         p[P_AM] = 1.0 if vehicle.apparent_mass else 0.0
+        p[P_MUNK] = 1.0 if vehicle.munk_moment else 0.0
         names = [
             "CL0",
             "CL_alpha",
@@ -305,7 +307,7 @@ def derivative(x, u, w, p, out):
 
     With apparent mass off (p[P_AM] == 0) this is exactly the paper's eqs. 1-8 (in NED).
     With it on, the Lissaman-Brown apparent mass and inertia act at the canopy through the 6x6
-    generalized mass matrix (docs/model.md, "Apparent mass").
+    generalized mass matrix (docs/model.md, "Apparent mass"); p[P_MUNK] == 0 drops its Munk moment.
     """
     q0, q1, q2, q3 = x[6], x[7], x[8], x[9]
     c00, c01, c02, c10, c11, c12, c20, c21, c22 = _dcm(x)
@@ -352,6 +354,8 @@ def derivative(x, u, w, p, out):
         tfx, tfy, tfz = rho * mwx - wpx, rho * mwy - wpy, rho * mwz - wpz
         whx, why, whz = _cross(ox, oy, oz, Hx, Hy, Hz)
         mux, muy, muz = _cross(vrx, vry, vrz, Px, Py, Pz)  # Munk moment
+        if p[P_MUNK] == 0.0:  # VehicleParams(munk_moment=False): a sensitivity option (docs/model.md)
+            mux, muy, muz = 0.0 * mux, 0.0 * muy, 0.0 * muz
         stx, sty, stz = _cross(rx, ry, rz, tfx, tfy, tfz)
         rhs[0] += tfx
         rhs[1] += tfy

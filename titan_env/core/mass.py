@@ -85,7 +85,8 @@ class MassProperties:
     inertia_B: (3, 3) rigid inertia without the enclosed gas [kg m^2] (eqs. 24-25 with parallel
     axis terms). inertia_gas_B: (3, 3) inertia of the enclosed gas per unit density [m^5]
     (eq. 24's rho V term, at the canopy). apparent_mass_B, apparent_inertia_B: (3, 3) per unit
-    density [m^3], [m^5], the Lissaman-Brown tensors rotated into body axes.
+    density [m^3], [m^5], the Lissaman-Brown tensors rotated into body axes, times the vehicle's
+    ``apparent_mass_scale`` and ``apparent_inertia_scale``.
     """
 
     r_canopy_B: np.ndarray
@@ -117,6 +118,7 @@ class MassProperties:
         inertia = m1 * shape_B + _point_inertia(m1, r1) + I2 + _point_inertia(m2, r2)
         inertia_gas = g.volume * (shape_B + _point_inertia(1.0, r1))
         Mf, If = lissaman_brown(v, 1.0)
+        Mf, If = v.apparent_mass_scale * Mf, v.apparent_inertia_scale * If  # sensitivity factors, 1 by default
         return cls(
             r_canopy_B=r1,
             r_payload_B=r2,

@@ -135,6 +135,14 @@ class VehicleParams:
       brake_time_constant: first-order lag of each brake actuator [s].
       apparent_mass: include the Lissaman-Brown apparent mass and inertia (6x6 generalized mass
         matrix at the canopy). False reduces the dynamics exactly to the paper's eqs. 1-8.
+      munk_moment: include the Munk moment v_c x (M_f v_c) of the apparent mass (default). In the
+        steady glide it pitches the canopy nose up by about 0.19 q S_ref c; measured moment
+        coefficients such as Table 2's Cm0, Cm_alpha may already contain it (docs/model.md,
+        "Sensitivity"). False drops that one term; it has no effect without apparent mass.
+      apparent_mass_scale, apparent_inertia_scale: factors [-] on the Lissaman-Brown apparent masses
+        (A, B, C) and inertias (I_A, I_B, I_C). 1 (default) is the b x c canopy of the paper's
+        appendix; a canopy of area S_ref with the same proportions gives (S_ref/(b c))^(3/2) = 3.52
+        and (S_ref/(b c))^(5/2) = 8.15 (docs/model.md, "Sensitivity").
     """
 
     mass: float = 201.4
@@ -149,6 +157,9 @@ class VehicleParams:
     payload_side: float = 0.8
     brake_time_constant: float = 0.3
     apparent_mass: bool = True
+    munk_moment: bool = True
+    apparent_mass_scale: float = 1.0
+    apparent_inertia_scale: float = 1.0
 
     def __post_init__(self) -> None:
         check_range(self, "mass", 1.0, 1e4)
@@ -163,8 +174,11 @@ class VehicleParams:
         check_range(self, "canopy_x", -5.0, 5.0)
         check_range(self, "payload_side", 0.01, 10.0)
         check_range(self, "brake_time_constant", 1e-3, 10.0)
-        if not isinstance(self.apparent_mass, bool):
-            raise ValueError(f"VehicleParams.apparent_mass = {self.apparent_mass!r}; allowed: True or False")
+        for name in ("apparent_mass", "munk_moment"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"VehicleParams.{name} = {getattr(self, name)!r}; allowed: True or False")
+        check_range(self, "apparent_mass_scale", 0.0, 100.0)
+        check_range(self, "apparent_inertia_scale", 0.0, 100.0)
 
 
 @dataclass(frozen=True)
