@@ -1,13 +1,75 @@
-"""The shipped models load through load_policy and act; the training-curve plot is remade from logs."""
+"""The shipped models load through load_policy, act, and fly as well as models/README.md and the committed
+reports say (a minimum-performance check on a few seeded still-air episodes that an untrained network
+fails); the training-curve plot is remade from logs."""
+
+import copy
 
 import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
+import torch
 
 import titan_env  # noqa: F401
 from agents import load_policy
 from agents.training_plots import plot_training
+
+# (r0_scale, v0_scale, seed): paper cells, still air. The default (Huygens) atmosphere.
+STARTS = [(1.0, 1.0, 0), (0.8, 1.0, 1), (1.0, 1.2, 2), (1.2, 1.0, 3)]
+
+
+def _misses(env, policy, starts=STARTS) -> np.ndarray:
+    out = []
+    for r0, v0, seed in starts:
+        obs, _ = env.reset(seed=seed, options={"r0_scale": r0, "v0_scale": v0})
+        policy.reset()
+        done = False
+        while not done:
+            action, _ = policy.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+        out.append(info["miss_distance"] if terminated else np.inf)
+    return np.array(out)
+
+
+def _untrained(policy):
+    """The same policy with its network re-initialised (torch's default init, fixed seed)."""
+    fresh = copy.copy(policy)
+    fresh.model = copy.deepcopy(policy.model)
+    torch.manual_seed(0)
+    for module in fresh.model.policy.modules():
+        if isinstance(module, torch.nn.Linear):
+            module.reset_parameters()
+    return fresh
+
+
+def ppo_passes(env, policy) -> bool:
+    """models/README.md's PPO row and docs/results: PPO from scratch beats unguided flight by ~44 m of
+    miss on average (227 vs 271 m, titan paper grid). Required here: >= 35 m better than unguided on the
+    same still-air starts (measured: 45.7 m trained; 21-34 m for six re-initialised networks)."""
+    if "unguided" not in _UNGUIDED:
+        _UNGUIDED["unguided"] = _misses(env, load_policy("unguided", env))
+    gain = _UNGUIDED["unguided"] - _misses(env, policy)
+    return float(gain.mean()) >= 35.0
+
+
+_UNGUIDED: dict[str, np.ndarray] = {}  # unguided flight is deterministic: fly its starts once
+
+
+def residual_passes(env, policy) -> bool:
+    """The residual on its once-per-episode expert prior (models/README.md) lands as its prior does in
+    still air: required mean miss < 0.5 m on three starts (measured 0.15 m; a re-initialised network
+    2.1 m). The residual did not learn to improve on its prior (models/README.md), so no performance
+    check can tell it from a residual that outputs zero."""
+    return float(_misses(env, policy, STARTS[:3]).mean()) < 0.5
+
+
+@pytest.mark.parametrize("name, passes", [("ppo", ppo_passes), ("residual", residual_passes)])
+def test_shipped_model_meets_its_claim_and_an_untrained_one_does_not(name, passes):
+    env = gym.make("TitanParafoil-v0", wind="none")
+    policy = load_policy(name, env)
+    assert passes(env, policy)
+    assert not passes(env, _untrained(policy))
 
 
 @pytest.mark.parametrize("name", ["ppo", "residual"])
