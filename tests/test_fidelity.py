@@ -188,7 +188,9 @@ def _wind_series(env, seed: int) -> np.ndarray:
 
 def test_titan_wind_same_seed_same_wind_other_seed_other_wind():
     """Two resets with the same seed give the same wind, bit for bit (even after another episode in
-    between); different seeds give different winds. Direct on TitanWind and through the env."""
+    between); different seeds give different winds. Direct on TitanWind and through the env. The wind is
+    weak. Replaces tests/test_env.py::test_titan_wind_is_weak_and_seeded, which never compared two resets
+    (a wind that ignores its seed passes it; it fails this test)."""
     w = titan_env.TitanWind()
     series = []
     for seed in (5, 6, 5):
@@ -200,7 +202,12 @@ def test_titan_wind_same_seed_same_wind_other_seed_other_wind():
     a, b, c = _wind_series(env, 11), _wind_series(env, 12), _wind_series(env, 11)
     np.testing.assert_array_equal(a, c)
     assert np.abs(a - b).max() > 1e-3
-    assert np.all(np.abs(a[1:, :2]).max(axis=1) < 2.0)  # weak: mean <= 1 m/s plus 0.15 m/s gusts
+    # weak (MODEL_NOTES 6: mean <= 1 m/s at 200 m plus 0.15 m/s gusts), over 50 seeds and 60 s each
+    speeds = []
+    for seed in range(50):
+        w.reset(np.random.default_rng(seed))
+        speeds += [np.linalg.norm(w.velocity(t, np.array([0, 0, 100.0]))[:2]) for t in np.arange(0, 60, 0.5)]
+    assert 0.05 < np.median(speeds) < 1.2 and max(speeds) < 2.0
 
 
 # ---------------------------------------------------------------- homing's figures from the model
