@@ -91,9 +91,10 @@ def print_trim(model: Model, altitudes=TRIM_ALTITUDES, brakes=BRAKES, indent: st
     for h in altitudes:
         for b in brakes:
             s = steady_flight(model, b, h)
+            rate = s.turn_rate if abs(s.turn_rate) > 1e-9 else 0.0
             print(
                 f"{indent}{h:6.1f} m  ({b[0]:.1f}, {b[1]:.1f})      {math.degrees(s.alpha):6.3f} deg "
-                f"{s.airspeed:.4f} m/s {s.sink:.4f} m/s {s.glide_ratio:.4f}       {s.turn_rate:+.4f} rad/s  "
+                f"{s.airspeed:.4f} m/s {s.sink:.4f} m/s {s.glide_ratio:.4f}       {rate:+.4f} rad/s  "
                 f"{s.turn_radius:6.2f} m"
             )
 

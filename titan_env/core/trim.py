@@ -6,7 +6,7 @@ rate r (a steady, banked turn; r = 0 for symmetric brakes). The unknowns are the
 velocity (u, v, w), the roll and pitch angles and r; the six equations are the translational
 residual v_dot - (0, 0, r) x v and the angular acceleration omega_dot. The solve starts from a
 settled simulation and is polished by Newton's method (scipy ``root``), so the result is the model's
-own trim to ~1e-10, not a figure read off a descending flight. Still air; brakes held at their
+own trim (residuals ~1e-14), not a figure read off a descending flight. Still air; brakes held at their
 commands.
 """
 
