@@ -150,7 +150,7 @@ def test_settled_flight_reaches_the_hand_trim(apparent_mass):
 def test_munk_moment_switch_is_the_munk_term_alone():
     """With the Munk moment off, the pitch acceleration differs from the default by exactly the Munk
     moment through the generalized mass matrix, at an arbitrary state (and nothing else changes)."""
-    from titan_env.core.dynamics import derivative_py
+    from titan_env.core.dynamics import P_G0, P_G1, derivative_py
 
     on, off = Model.build(), Model.build(VehicleParams(munk_moment=False))
     x = np.zeros(15)
@@ -164,7 +164,7 @@ def test_munk_moment_switch_is_the_munk_term_alone():
     rho = AtmosphereParams().density(120.0)
     vc = frames.quat_to_dcm(x[6:10]).T @ x[3:6] + np.cross(x[10:13], mp.r_canopy_B)
     munk = -np.cross(vc, rho * mp.apparent_mass_B @ vc)
-    G = np.array(on.p[72:108]).reshape(6, 6) + rho * np.array(on.p[108:144]).reshape(6, 6)
+    G = np.array(on.p[P_G0 : P_G0 + 36]).reshape(6, 6) + rho * np.array(on.p[P_G1 : P_G1 + 36]).reshape(6, 6)
     expect = np.linalg.solve(G, np.concatenate([np.zeros(3), munk]))
     C = frames.quat_to_dcm(x[6:10])
     np.testing.assert_allclose(d_on[3:6] - d_off[3:6], C @ expect[:3], rtol=1e-9, atol=1e-12)
