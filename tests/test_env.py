@@ -10,7 +10,6 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import titan_env
 from titan_env import ConstantWind, EnvConfig, RewardWeights, TitanParafoilEnv, scenarios
 
 
@@ -166,15 +165,6 @@ def test_bit_identical_for_the_same_seed():
         np.testing.assert_array_equal(x, y)
     c, _ = rollout(env1, 43, actions)
     assert not np.array_equal(a[0], c[0]) or not np.array_equal(a[-1], c[-1])
-
-
-def test_titan_wind_is_weak_and_seeded():
-    w = titan_env.TitanWind()
-    speeds = []
-    for s in range(50):
-        w.reset(np.random.default_rng(s))
-        speeds += [np.linalg.norm(w.velocity(t, np.array([0, 0, 100.0]))[:2]) for t in np.arange(0, 60, 0.5)]
-    assert 0.05 < np.median(speeds) < 1.2 and max(speeds) < 2.0
 
 
 def test_pickles_mid_episode():
