@@ -15,7 +15,11 @@ from .env import EnvConfig, NumericalError, RandomStart, RewardWeights, TitanPar
 ENV_ID = "TitanParafoil-v0"
 
 if ENV_ID not in registry:
-    register(id=ENV_ID, entry_point="titan_env.env:TitanParafoilEnv")
+    register(
+        id=ENV_ID,
+        entry_point="titan_env.env:TitanParafoilEnv",
+        vector_entry_point="titan_env.vector:TitanParafoilVectorEnv",
+    )
 
 __all__ = [
     "ENV_ID",

@@ -1,0 +1,366 @@
+"""TitanParafoil-v0 as a native batched vector environment (``gym.make_vec``).
+
+``gym.make_vec("TitanParafoil-v0", num_envs=N, **env_kwargs)`` returns a
+:class:`TitanParafoilVectorEnv`: N independent copies of :class:`~titan_env.env.TitanParafoilEnv`
+whose control steps all run in one compiled numba call (``titan_env.core.batch``), threaded over
+the envs with ``prange`` from ``PARALLEL_MIN_ENVS`` envs on (``parallel=True|False`` forces it).
+``vectorization_mode="sync"`` still gives gymnasium's ``SyncVectorEnv`` of single envs.
+
+## Semantics
+* The same trajectories as N single envs made with the same keywords, seeds and actions, bit for
+  bit (``tests/test_vector_env.py`` compares against ``SyncVectorEnv``): every env keeps its own
+  single env for resets (start state, RNG streams, option validation are the single env's), and a
+  batch row steps with the single env's compiled ``control_step``. Winds run per env inside the
+  batch: the Titan gusts in a compiled kernel with the scalar model's arithmetic, other wind models
+  through their own ``velocity``.
+* Gymnasium 1.x autoreset: ``autoreset_mode`` is ``AutoresetMode.NEXT_STEP`` by default (an env that
+  ended is reset by the next ``step``, which ignores its action and returns reward 0); ``SAME_STEP``
+  (the step that ends an episode resets it and puts ``final_obs`` / ``final_info`` in the info) and
+  ``DISABLED`` (reset ended envs with ``reset(options={"reset_mask": mask})``) are available, as in
+  ``SyncVectorEnv``. ``metadata["autoreset_mode"]`` holds the mode.
+* ``reset(seed=...)``: None, an int (env i gets ``seed + i``) or a list of N ints/None.
+  ``reset(options=...)``: None, one dict for all envs, or a list of N dicts/None (per-env options);
+  a dict may carry ``"reset_mask"`` (bool (N,)) to reset only those envs. Autoresets use no options.
+* Info: the single env's keys, vectorised as gymnasium's vector envs do: ``info[key]`` an array over
+  envs and ``info["_" + key]`` the mask of envs that have it (the touchdown keys only for the envs
+  that touched down in that step).
+* Wind objects (``wind=`` a model instance) are deep-copied per env so the envs stay independent.
+* A non-finite state raises ``NumericalError`` naming the env; rendering is not supported (use a
+  single env).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from .core.batch import step_batch, step_batch_parallel, titan_wind_batch
+from .core.dynamics import N_PARAMS
+from .core.layout import OBS_WIND, STATE_DIM
+from .core.wind import ConstantWind, NoWind, TitanWind
+from .env import NumericalError, TitanParafoilEnv
+
+#: From this many envs on, the batch step runs threaded (``prange``) unless ``parallel`` says otherwise.
+PARALLEL_MIN_ENVS = 8
+_BLOCK = 256  # white-noise rows drawn at a time (TitanWind draws the same blocks)
+_GENERIC, _STATIC, _TITAN = 0, 1, 2
+
+
+def _wind_kind(wind) -> int:
+    if type(wind) is TitanWind:
+        return _TITAN
+    if type(wind) in (NoWind, ConstantWind):
+        return _STATIC
+    return _GENERIC
+
+
+def _copy_winds(kwargs: dict | None) -> dict | None:
+    """A shallow copy of an options/kwargs dict with a wind object replaced by a deep copy."""
+    if not kwargs or isinstance(kwargs.get("wind", "titan"), str):
+        return kwargs
+    out = dict(kwargs)
+    out["wind"] = copy.deepcopy(out["wind"])
+    return out
+
+
+class TitanParafoilVectorEnv(VectorEnv):
+    """N TitanParafoil-v0 envs stepped in one compiled call; see the module docstring."""
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        parallel: bool | None = None,
+        render_mode: str | None = None,
+        **kwargs: Any,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or not 1 <= num_envs <= 1_000_000:
+            raise ValueError(f"num_envs = {num_envs!r}; allowed: an integer in [1, 1000000]")
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            allowed = [m.value for m in AutoresetMode]
+            raise ValueError(
+                f"autoreset_mode = {autoreset_mode!r}; allowed: an AutoresetMode or one of {allowed}"
+            ) from None
+        if render_mode is not None:
+            raise ValueError(f"render_mode = {render_mode!r}; the vector env does not render (allowed: None)")
+        if parallel not in (None, True, False):
+            raise ValueError(f"parallel = {parallel!r}; allowed: None (automatic), True or False")
+        if kwargs.pop("max_episode_steps", None) is not None:
+            raise ValueError("max_episode_steps is not supported; the episode length is the env's max_time [s]")
+        self.num_envs = int(num_envs)
+        self.autoreset_mode = mode
+        self.metadata = {**type(self).metadata, "autoreset_mode": mode}
+        self.render_mode = None
+        self.envs = [TitanParafoilEnv(**_copy_winds(kwargs)) for _ in range(self.num_envs)]
+        self.single_observation_space = self.envs[0].observation_space
+        self.single_action_space = self.envs[0].action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._kernel = (
+            step_batch_parallel if (parallel or (parallel is None and num_envs >= PARALLEL_MIN_ENVS)) else step_batch
+        )
+        self._noisy = self.envs[0].config.wind_estimate_noise is not None
+        self._allocate()
+
+    def _allocate(self) -> None:
+        n, d = self.num_envs, self.single_observation_space.shape[0]
+        z = np.zeros
+        self._x, self._xn = z((n, STATE_DIM)), z((n, STATE_DIM))
+        self._obs = z((n, d), dtype=np.float32)
+        self._t, self._effort, self._wind = z(n), z(n), z((n, 3))
+        self._p, self._dt, self._nsub = z((n, N_PARAMS)), z(n), z(n, dtype=np.int64)
+        self._weights, self._max_time, self._sigma = z((n, 3)), z(n), z(n)
+        self._el, self._eff_step = z(n), z(n)
+        self._touched, self._finite = z(n, dtype=np.bool_), z(n, dtype=np.bool_)
+        self._kind = z(n, dtype=np.int64)
+        # Titan wind state (rows of kind _TITAN), laid out for titan_wind_batch
+        self._gust, self._wt, self._mean, self._sin, self._cos = z((n, 3)), z(n), z(n), z(n), z(n)
+        self._std, self._wpar = z((n, 3)), z((n, 4))
+        self._wnoise, self._wk, self._wlen = z((n, _BLOCK, 3)), z(n, dtype=np.int64), z(n, dtype=np.int64)
+        self._wrng: list = [None] * n
+        # observation-noise white noise (wind_estimate_noise), likewise in blocks per env
+        self._onoise, self._ok, self._olen = z((n, _BLOCK, 2)), z(n, dtype=np.int64), z(n, dtype=np.int64)
+        self._orng: list = [None] * n
+        self._ended = z(n, dtype=np.bool_)
+        self._started = False
+
+    # -- per-env reset ---------------------------------------------------------------------------
+
+    def _reset_env(self, i: int, seed, options) -> dict:
+        env = self.envs[i]
+        obs, info = env.reset(seed=seed, options=_copy_winds(options))
+        self._load(i, env, obs)
+        return info
+
+    def _load(self, i: int, env: TitanParafoilEnv, obs: np.ndarray) -> None:
+        """Copy env i's freshly reset episode into the batch arrays (the one place that reads the
+        single env's episode internals)."""
+        cfg = env._episode
+        self._x[i] = env.state
+        self._t[i] = env.time
+        self._effort[i] = env._effort
+        self._wind[i] = env._cur_wind
+        self._p[i] = env.model.p
+        self._dt[i], self._nsub[i] = cfg.integrator.dt, cfg.integrator.substeps
+        w = cfg.reward
+        self._weights[i] = (w.control_effort, w.miss, w.touchdown_speed)
+        self._max_time[i] = cfg.max_time
+        self._obs[i] = obs
+        self._ended[i] = False
+        wind = env.wind_model
+        self._kind[i] = kind = _wind_kind(wind)
+        if kind == _TITAN:
+            p = wind.params
+            self._gust[i], self._wt[i], self._mean[i] = wind._gust, wind._t, wind.mean_speed
+            self._sin[i], self._cos[i], self._std[i] = wind._sin, wind._cos, wind._std
+            self._wpar[i] = (p.gust_time, p.reference_height, p.roughness, p.depth)
+            left = len(wind._noise) - wind._k
+            self._wnoise[i, :left] = wind._noise[wind._k :]
+            self._wk[i], self._wlen[i], self._wrng[i] = 0, left, wind._rng
+        if self._noisy:
+            self._sigma[i] = cfg.wind_estimate_noise
+            self._ok[i], self._olen[i], self._orng[i] = 0, 0, env._noise_rng
+
+    def reset(self, *, seed: int | list | None = None, options: dict | list | None = None):
+        n = self.num_envs
+        if seed is None or isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [None] * n if seed is None else [int(seed) + i for i in range(n)]
+        elif isinstance(seed, (list, tuple, np.ndarray)) and len(seed) == n:
+            seeds = list(seed)
+        else:
+            raise ValueError(f"seed = {seed!r}; allowed: None, an int (env i gets seed + i) or a list of {n} seeds")
+        mask = np.ones(n, dtype=np.bool_)
+        if isinstance(options, dict) and "reset_mask" in options:
+            options = dict(options)
+            mask = options.pop("reset_mask")
+            if not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_ and mask.shape == (n,) and mask.any()):
+                raise ValueError(f"options['reset_mask'] = {mask!r}; allowed: a bool numpy array ({n},) with a True")
+        if options is None or isinstance(options, dict):
+            per_env = [options] * n
+        elif isinstance(options, (list, tuple)) and len(options) == n:
+            per_env = list(options)
+        else:
+            raise ValueError(f"options = {options!r}; allowed: None, a dict for all envs or a list of {n} dicts/None")
+        if not self._started and not mask.all():
+            raise ValueError("options['reset_mask'] needs a first reset of all envs")
+        infos: dict = {}
+        for i in np.flatnonzero(mask):
+            infos = self._add_info(infos, self._reset_env(i, seeds[i], per_env[i]), i)
+        self._started = True
+        return self._obs.copy(), infos
+
+    # -- step ------------------------------------------------------------------------------------
+
+    def _actions(self, actions) -> np.ndarray:
+        a = np.asarray(actions)
+        if a.dtype.kind not in "fiu":
+            raise ValueError(f"actions have dtype {a.dtype}; allowed: real numbers, shape ({self.num_envs}, 2)")
+        a = a.astype(np.float64)
+        if a.shape != (self.num_envs, 2):
+            raise ValueError(f"actions have shape {a.shape}; allowed: ({self.num_envs}, 2) = [left, right] per env")
+        if not np.isfinite(a).all():
+            rows = np.flatnonzero(~np.isfinite(a).all(axis=1)).tolist()
+            raise ValueError(f"actions of envs {rows} contain NaN or inf; allowed: finite values in [-1, 1]")
+        return np.ascontiguousarray(a)
+
+    def step(self, actions):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        a = self._actions(actions)
+        ended = self._ended.copy()
+        if ended.any() and self.autoreset_mode == AutoresetMode.DISABLED:
+            raise RuntimeError(
+                f"envs {np.flatnonzero(ended).tolist()} have ended; reset them first with "
+                "reset(options={'reset_mask': mask}) (autoreset_mode is DISABLED)"
+            )
+        self._kernel(
+            self._x, a, self._wind, self._p, self._dt, self._nsub, self._obs,
+            self._xn, self._el, self._touched, self._finite, self._eff_step,
+        )  # fmt: skip
+        active = ~ended
+        bad = active & ~self._finite
+        if bad.any():
+            self._raise_numerical(int(np.flatnonzero(bad)[0]), a)
+        self._x[active] = self._xn[active]
+        self._t[active] += self._el[active]
+        self._effort[active] += self._eff_step[active]
+        reward = -self._weights[:, 0] * self._eff_step
+        touched = self._touched & active
+        flying = active & ~touched
+        self._update_winds(flying)
+        if self._noisy:
+            self._observe_wind(active)
+        truncated = flying & (self._t >= self._max_time - 1e-9)
+        infos = self._step_infos(touched)
+        finals = {}
+        for i in np.flatnonzero(touched):
+            finals[i] = self._touchdown(i, reward, infos)
+        self._ended = touched | truncated
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            for i in np.flatnonzero(ended):
+                infos = self._add_info(infos, self._reset_env(i, None, None), i)
+                reward[i] = 0.0
+        elif self.autoreset_mode == AutoresetMode.SAME_STEP:
+            infos = self._same_step_reset(infos, finals, touched | truncated)
+            self._ended[:] = False
+        return self._obs.copy(), reward, touched, truncated, infos
+
+    def _raise_numerical(self, i: int, a: np.ndarray):
+        raise NumericalError(
+            f"env {i}: non-finite state at t = {self._t[i] + self._el[i]:.3f} s after action {a[i].tolist()} "
+            f"from state {self._x[i].tolist()} with wind {self._wind[i].tolist()}"
+        )
+
+    def _update_winds(self, flying: np.ndarray) -> None:
+        """The wind at the end of the step (the next step's wind) of the envs still flying."""
+        titan = flying & (self._kind == _TITAN)
+        if titan.any():
+            for i in np.flatnonzero(titan & (self._wk == self._wlen)):
+                self._wnoise[i] = self._wrng[i].standard_normal((_BLOCK, 3))
+                self._wk[i], self._wlen[i] = 0, _BLOCK
+            rows = np.flatnonzero(titan)
+            titan_wind_batch(
+                rows, self._t, self._x, self._gust, self._wt, self._wnoise, self._wk,
+                self._mean, self._sin, self._cos, self._std, self._wpar, self._wind,
+            )  # fmt: skip
+        for i in np.flatnonzero(flying & (self._kind == _GENERIC)):
+            x = self._x[i]
+            w = self.envs[i].wind_model.velocity(float(self._t[i]), np.array([x[1], x[0], -x[2]]))
+            w = np.asarray(w, dtype=float)
+            if w.shape != (3,) or not np.isfinite(w).all():
+                raise ValueError(
+                    f"env {i}: the wind model {self.envs[i].wind_model!r} returned {w!r}; allowed: a finite (3,) ENU"
+                )
+            self._wind[i] = w
+
+    def _observe_wind(self, rows_mask: np.ndarray) -> None:
+        """Entries 15-16 of the observation: the horizontal wind plus the estimate noise."""
+        for i in np.flatnonzero(rows_mask & (self._ok == self._olen)):
+            self._onoise[i] = self._orng[i].standard_normal((_BLOCK, 2))
+            self._ok[i], self._olen[i] = 0, _BLOCK
+        rows = np.flatnonzero(rows_mask)
+        noise = self._onoise[rows, self._ok[rows]]
+        self._obs[rows, OBS_WIND] = self._wind[rows, :2] + self._sigma[rows, None] * noise
+        self._ok[rows] += 1
+
+    def _step_infos(self, touched: np.ndarray) -> dict:
+        n = self.num_envs
+        x = self._x
+        pos = np.stack([x[:, 1], x[:, 0], -x[:, 2]], axis=-1)
+        pos[touched, 2] = 0.0
+        vel = np.stack([x[:, 4], x[:, 3], -x[:, 5]], axis=-1)
+        ones = np.ones(n, dtype=np.bool_)
+        return {
+            "position_enu": pos,
+            "_position_enu": ones,
+            "velocity_enu": vel,
+            "_velocity_enu": ones.copy(),
+            "time": self._t.copy(),
+            "_time": ones.copy(),
+        }
+
+    def _touchdown(self, i: int, reward: np.ndarray, infos: dict) -> dict:
+        """Env i touched down: the terminal reward and info, as TitanParafoilEnv.step computes them.
+        Returns the env's own (single-env) info for SAME_STEP's final_info."""
+        x = self._x[i]
+        r_enu = infos["position_enu"][i]
+        miss = math.hypot(r_enu[0], r_enu[1])
+        speed = math.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2)
+        _, w_miss, w_speed = self._weights[i]
+        reward[i] -= w_miss * miss + w_speed * speed
+        w = self._wind[i]
+        v_e, v_n = x[4], x[3]
+        if math.hypot(w[0], w[1]) > 1e-9 and math.hypot(v_e, v_n) > 1e-9:
+            track = math.atan2(v_e, v_n)
+            upwind = math.atan2(-w[0], -w[1])
+            err = abs((track - upwind + math.pi) % (2 * math.pi) - math.pi)
+        else:
+            err = float("nan")
+        td = {
+            "miss_distance": miss,
+            "touchdown_speed": speed,
+            "control_effort": float(self._effort[i]),
+            "wind_enu": np.array(w),
+            "upwind_heading_error": err,
+        }
+        if self.autoreset_mode != AutoresetMode.SAME_STEP:  # SAME_STEP puts it in final_info only
+            self._add_info(infos, td, i)
+        return td
+
+    def _same_step_reset(self, infos: dict, finals: dict, done: np.ndarray) -> dict:
+        for i in np.flatnonzero(done):
+            info = {
+                "position_enu": infos["position_enu"][i].copy(),
+                "velocity_enu": infos["velocity_enu"][i].copy(),
+                "time": float(infos["time"][i]),
+                **finals.get(i, {}),
+            }
+            infos = self._add_info(infos, {"final_obs": self._obs[i].copy(), "final_info": info}, i)
+            infos = self._add_info(infos, self._reset_env(i, None, None), i)
+        return infos
+
+    # -- accessors -------------------------------------------------------------------------------
+
+    @property
+    def states(self) -> np.ndarray:
+        """The internal states (N, 15) (layout of ``titan_env.core.layout``), a copy."""
+        return self._x.copy()
+
+    @property
+    def times(self) -> np.ndarray:
+        """The simulated time of each env's episode (N,) [s], a copy."""
+        return self._t.copy()
+
+    def close_extras(self, **kwargs: Any) -> None:
+        for env in self.envs:
+            env.close()
