@@ -1,0 +1,184 @@
+"""The native vector env (titan_env.vector): registration, equality with N single envs, the
+gymnasium 1.x vector API (autoreset modes, seeds, options, info masks) and its boundary errors."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+import titan_env
+from titan_env.core.wind import TitanWind
+from titan_env.vector import TitanParafoilVectorEnv
+
+ENV_ID = titan_env.ENV_ID
+# Low starts (~27 m) so that episodes end within ~140 steps and the autoreset is exercised.
+SHORT = {"r0_scale": 0.15}
+
+
+def _pair(n: int, mode=AutoresetMode.NEXT_STEP, parallel=None, **kwargs):
+    native = gym.make_vec(ENV_ID, num_envs=n, autoreset_mode=mode, parallel=parallel, **kwargs)
+    sync = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode}, **kwargs)
+    return native, sync
+
+
+def _assert_info_equal(a: dict, b: dict, where: str) -> None:
+    assert set(a) == set(b), f"{where}: info keys {sorted(a)} != {sorted(b)}"
+    for key in a:
+        if isinstance(a[key], dict):
+            _assert_info_equal(a[key], b[key], f"{where}/{key}")
+        elif a[key].dtype == object:  # final_obs: an object array of per-env arrays or None
+            for x, y in zip(a[key], b[key], strict=True):
+                assert (x is None and y is None) or np.array_equal(x, y), f"{where}: {key}"
+        else:
+            assert a[key].dtype == b[key].dtype, f"{where}: {key} dtype {a[key].dtype} != {b[key].dtype}"
+            np.testing.assert_array_equal(a[key], b[key], err_msg=f"{where}: {key}")
+
+
+def _sync_reset(sync: SyncVectorEnv, seed, options):
+    """SyncVectorEnv.reset with per-env options (a list), which it lacks: a full reset, then each env
+    with options reset again alone (``reset_mask``) with its seed; the infos merged."""
+    if not isinstance(options, list):
+        return sync.reset(seed=seed, options=options)
+    obs, infos = sync.reset(seed=seed)
+    for i, opt in enumerate(options):
+        if opt:
+            mask = np.arange(sync.num_envs) == i
+            obs, info = sync.reset(seed=seed, options={"reset_mask": mask, **opt})
+            for key, value in info.items():
+                if not key.startswith("_"):
+                    infos[key][i] = value[i]
+    return obs, infos
+
+
+def _run_pair(native, sync, steps: int, seed, options=None, action_seed: int = 0) -> dict:
+    """Step both with the same random actions; assert bit-equal results; count the episode ends."""
+    o1, i1 = native.reset(seed=seed, options=options)
+    o2, i2 = _sync_reset(sync, seed, options)
+    np.testing.assert_array_equal(o1, o2)
+    _assert_info_equal(i1, i2, "reset")
+    rng = np.random.default_rng(action_seed)
+    counts = {"terminated": 0, "truncated": 0, "steps_after_end": 0}
+    ended = np.zeros(native.num_envs, dtype=bool)
+    for k in range(steps):
+        a = rng.uniform(-1.2, 1.2, (native.num_envs, 2)).astype(np.float32)
+        r1, r2 = native.step(a), sync.step(a)
+        for x, y, name in zip(r1[:4], r2[:4], ("obs", "reward", "terminated", "truncated"), strict=True):
+            assert x.dtype == y.dtype, f"step {k}: {name} dtype"
+            np.testing.assert_array_equal(x, y, err_msg=f"step {k}: {name}")
+        _assert_info_equal(r1[4], r2[4], f"step {k}")
+        counts["steps_after_end"] += int(ended.sum())
+        counts["terminated"] += int(r1[2].sum())
+        counts["truncated"] += int(r1[3].sum())
+        ended = r1[2] | r1[3]
+    return counts
+
+
+def test_make_vec_gives_the_native_env_by_default_and_by_name():
+    default = gym.make_vec(ENV_ID, num_envs=3)
+    named = gym.make_vec(ENV_ID, num_envs=3, vectorization_mode="vector_entry_point")
+    sync = gym.make_vec(ENV_ID, num_envs=3, vectorization_mode="sync")
+    assert isinstance(default.unwrapped, TitanParafoilVectorEnv)
+    assert isinstance(named.unwrapped, TitanParafoilVectorEnv)
+    assert isinstance(sync, SyncVectorEnv)
+    assert default.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    assert default.observation_space == sync.observation_space
+    assert default.action_space == sync.action_space
+    assert default.single_observation_space == sync.single_observation_space
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_titan_wind_trajectories_match_single_envs_across_autoresets(parallel):
+    """Titan gusts, touchdowns (terminal reward and info) and truncations, then the next episodes."""
+    native, sync = _pair(4, parallel=parallel, **SHORT)
+    options = [None, {"max_time": 3.0}, {"r0_scale": 0.1}, {"wind": "titan", "v0_scale": 1.1}]
+    counts = _run_pair(native, sync, 300, seed=[11, 12, 13, 14], options=options)
+    assert counts["terminated"] >= 4 and counts["truncated"] >= 1 and counts["steps_after_end"] >= 5, counts
+
+
+def test_same_step_autoreset_matches_single_envs():
+    native, sync = _pair(3, mode=AutoresetMode.SAME_STEP, **SHORT)
+    counts = _run_pair(native, sync, 200, seed=5, options={"max_time": 8.0})
+    assert counts["terminated"] + counts["truncated"] >= 3, counts
+
+
+def test_wind_estimate_noise_and_python_wind_models_match_single_envs():
+    native, sync = _pair(3, wind="shear", wind_estimate_noise=0.3, max_time=30.0, **SHORT)
+    options = [{"wind": "constant"}, {"wind": "none"}, None]
+    counts = _run_pair(native, sync, 320, seed=21, options=options)  # > 256 steps: a second noise block
+    assert counts["terminated"] >= 3, counts
+
+
+def test_disabled_autoreset_with_reset_mask_matches_single_envs():
+    native, sync = _pair(2, mode=AutoresetMode.DISABLED, max_time=0.5)
+    o1, _ = native.reset(seed=1)
+    o2, _ = sync.reset(seed=1)
+    a = np.zeros((2, 2), dtype=np.float32)
+    for _ in range(5):
+        r1, r2 = native.step(a), sync.step(a)
+    assert r1[3].all() and r2[3].all()
+    with pytest.raises(RuntimeError, match="reset_mask"):
+        native.step(a)
+    mask = np.array([False, True])
+    o1, i1 = native.reset(options={"reset_mask": mask})
+    o2, i2 = sync.reset(options={"reset_mask": mask.copy()})
+    np.testing.assert_array_equal(o1[1], o2[1])
+    _assert_info_equal(i1, i2, "masked reset")
+    assert i1["_time"].tolist() == [False, True]
+
+
+def test_seeds_give_the_single_envs_episodes():
+    vec = gym.make_vec(ENV_ID, num_envs=3, start="random")
+    obs, _ = vec.reset(seed=40)
+    for i in range(3):
+        single, _ = gym.make(ENV_ID, start="random").reset(seed=40 + i)
+        np.testing.assert_array_equal(obs[i], single)
+    obs2, _ = vec.reset(seed=[42, 41, 40])
+    np.testing.assert_array_equal(obs2[::-1], obs)
+
+
+def test_a_shared_wind_object_is_copied_per_env():
+    """gym.make_vec(wind=TitanWind()) gives N independent winds, each as a single env with its own object."""
+    vec = gym.make_vec(ENV_ID, num_envs=2, wind=TitanWind(), **SHORT)
+    singles = [gym.make(ENV_ID, wind=TitanWind(), **SHORT) for _ in range(2)]
+    obs, _ = vec.reset(seed=7)
+    for i, env in enumerate(singles):
+        np.testing.assert_array_equal(obs[i], env.reset(seed=7 + i)[0])
+    a = np.full((2, 2), 0.3, dtype=np.float32)
+    for _ in range(50):
+        obs = vec.step(a)[0]
+        for i, env in enumerate(singles):
+            np.testing.assert_array_equal(obs[i], env.step(a[i])[0])
+
+
+@pytest.mark.parametrize(
+    ("call", "match"),
+    [
+        (lambda v: v.step(np.zeros((2, 2))), r"allowed: \(3, 2\)"),
+        (lambda v: v.step(np.array([[0.0, np.nan]] * 3)), r"envs \[0, 1, 2\] contain NaN"),
+        (lambda v: v.step(np.array([["a", "b"]] * 3)), "dtype"),
+        (lambda v: v.reset(seed=[1, 2]), "list of 3 seeds"),
+        (lambda v: v.reset(options=[{}, {}]), "list of 3 dicts"),
+        (lambda v: v.reset(options={"reset_mask": [True, False, True]}), "reset_mask"),
+        (lambda v: v.reset(options=[{"r0_scale": -1.0}, None, None]), "r0_scale"),
+    ],
+)
+def test_boundary_errors_name_what_is_allowed(call, match):
+    vec = gym.make_vec(ENV_ID, num_envs=3)
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        call(vec)
+
+
+def test_construction_errors():
+    with pytest.raises(ValueError, match="num_envs"):
+        TitanParafoilVectorEnv(num_envs=0)
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        TitanParafoilVectorEnv(num_envs=1, autoreset_mode="sometimes")
+    with pytest.raises(ValueError, match="render"):
+        TitanParafoilVectorEnv(num_envs=1, render_mode="human")
+    with pytest.raises(ValueError, match="unknown option"):
+        TitanParafoilVectorEnv(num_envs=1, windd="titan")
+    with pytest.raises(RuntimeError, match="reset"):
+        TitanParafoilVectorEnv(num_envs=1).step(np.zeros((1, 2)))
