@@ -24,6 +24,10 @@ the envs with ``prange`` from ``PARALLEL_MIN_ENVS`` envs on (``parallel=True|Fal
 * Info: the single env's keys, vectorised as gymnasium's vector envs do: ``info[key]`` an array over
   envs and ``info["_" + key]`` the mask of envs that have it (the touchdown keys only for the envs
   that touched down in that step).
+* ``decision_interval=k`` (default 1): one ``step`` holds the actions over k control steps (k * dt
+  simulated seconds) and returns the sum of their rewards and the last observation and info; an env
+  whose episode ends within the k steps stops there. The same as ``titan_env.wrappers.DecisionInterval``
+  around a single env (bit for bit). The reported reward and the episode return keep their meaning.
 * Wind objects (``wind=`` a model instance) are deep-copied per env so the envs stay independent.
 * A non-finite state raises ``NumericalError`` naming the env; rendering is not supported (use a
   single env).
@@ -79,6 +83,7 @@ class TitanParafoilVectorEnv(VectorEnv):
         *,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         parallel: bool | None = None,
+        decision_interval: int = 1,
         render_mode: str | None = None,
         **kwargs: Any,
     ) -> None:
@@ -95,6 +100,11 @@ class TitanParafoilVectorEnv(VectorEnv):
             raise ValueError(f"render_mode = {render_mode!r}; the vector env does not render (allowed: None)")
         if parallel not in (None, True, False):
             raise ValueError(f"parallel = {parallel!r}; allowed: None (automatic), True or False")
+        if isinstance(decision_interval, bool) or not isinstance(decision_interval, (int, np.integer)):
+            raise ValueError(f"decision_interval = {decision_interval!r}; allowed: an integer in [1, 1000]")
+        if not 1 <= decision_interval <= 1000:
+            raise ValueError(f"decision_interval = {decision_interval!r}; allowed: an integer in [1, 1000]")
+        self.decision_interval = int(decision_interval)
         if kwargs.pop("max_episode_steps", None) is not None:
             raise ValueError("max_episode_steps is not supported; the episode length is the env's max_time [s]")
         self.num_envs = int(num_envs)
@@ -223,37 +233,58 @@ class TitanParafoilVectorEnv(VectorEnv):
                 f"envs {np.flatnonzero(ended).tolist()} have ended; reset them first with "
                 "reset(options={'reset_mask': mask}) (autoreset_mode is DISABLED)"
             )
+        n = self.num_envs
+        reward = np.zeros(n)
+        touched, truncated = np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.bool_)
+        finals: dict = {}
+        running = ~ended
+        for _ in range(self.decision_interval):
+            rows = np.flatnonzero(running)
+            if rows.size == 0:
+                break
+            td, tr = self._substep(a, rows, reward, finals)
+            touched |= td
+            truncated |= tr
+            running &= ~(td | tr)
+        infos = self._step_infos(touched)
+        if self.autoreset_mode != AutoresetMode.SAME_STEP:  # SAME_STEP puts them in final_info only
+            for i, td_info in finals.items():
+                infos = self._add_info(infos, td_info, i)
+        self._ended = touched | truncated
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            for i in np.flatnonzero(ended):
+                infos = self._add_info(infos, self._reset_env(i, None, None), i)
+        elif self.autoreset_mode == AutoresetMode.SAME_STEP:
+            infos = self._same_step_reset(infos, finals, touched | truncated)
+            self._ended[:] = False
+        return self._obs.copy(), reward, touched, truncated, infos
+
+    def _substep(self, a: np.ndarray, rows: np.ndarray, reward: np.ndarray, finals: dict):
+        """One control step of the given rows; adds their rewards into ``reward`` and the touchdown
+        infos into ``finals``. Returns the (N,) touched-down and truncated masks of this control step."""
         self._kernel(
-            self._x, a, self._wind, self._p, self._dt, self._nsub, self._obs,
+            rows, self._x, a, self._wind, self._p, self._dt, self._nsub, self._obs,
             self._xn, self._el, self._touched, self._finite, self._eff_step,
         )  # fmt: skip
-        active = ~ended
-        bad = active & ~self._finite
-        if bad.any():
-            self._raise_numerical(int(np.flatnonzero(bad)[0]), a)
-        self._x[active] = self._xn[active]
-        self._t[active] += self._el[active]
-        self._effort[active] += self._eff_step[active]
-        reward = -self._weights[:, 0] * self._eff_step
+        bad = rows[~self._finite[rows]]
+        if bad.size:
+            self._raise_numerical(int(bad[0]), a)
+        self._x[rows] = self._xn[rows]
+        self._t[rows] += self._el[rows]
+        self._effort[rows] += self._eff_step[rows]
+        r = -self._weights[rows, 0] * self._eff_step[rows]
+        active = np.zeros(self.num_envs, dtype=np.bool_)
+        active[rows] = True
         touched = self._touched & active
         flying = active & ~touched
         self._update_winds(flying)
         if self._noisy:
             self._observe_wind(active)
-        truncated = flying & (self._t >= self._max_time - 1e-9)
-        infos = self._step_infos(touched)
-        finals = {}
-        for i in np.flatnonzero(touched):
-            finals[i] = self._touchdown(i, reward, infos)
-        self._ended = touched | truncated
-        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
-            for i in np.flatnonzero(ended):
-                infos = self._add_info(infos, self._reset_env(i, None, None), i)
-                reward[i] = 0.0
-        elif self.autoreset_mode == AutoresetMode.SAME_STEP:
-            infos = self._same_step_reset(infos, finals, touched | truncated)
-            self._ended[:] = False
-        return self._obs.copy(), reward, touched, truncated, infos
+        for j in np.flatnonzero(touched[rows]):
+            i = rows[j]
+            r[j], finals[i] = self._touchdown(i, r[j])
+        reward[rows] += r
+        return touched, flying & (self._t >= self._max_time - 1e-9)
 
     def _raise_numerical(self, i: int, a: np.ndarray):
         raise NumericalError(
@@ -309,15 +340,14 @@ class TitanParafoilVectorEnv(VectorEnv):
             "_time": ones.copy(),
         }
 
-    def _touchdown(self, i: int, reward: np.ndarray, infos: dict) -> dict:
-        """Env i touched down: the terminal reward and info, as TitanParafoilEnv.step computes them.
-        Returns the env's own (single-env) info for SAME_STEP's final_info."""
+    def _touchdown(self, i: int, reward: float) -> tuple[float, dict]:
+        """Env i touched down: its step reward with the terminal terms and its touchdown info, as
+        TitanParafoilEnv.step computes them."""
         x = self._x[i]
-        r_enu = infos["position_enu"][i]
-        miss = math.hypot(r_enu[0], r_enu[1])
+        miss = math.hypot(x[1], x[0])
         speed = math.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2)
         _, w_miss, w_speed = self._weights[i]
-        reward[i] -= w_miss * miss + w_speed * speed
+        reward -= w_miss * miss + w_speed * speed
         w = self._wind[i]
         v_e, v_n = x[4], x[3]
         if math.hypot(w[0], w[1]) > 1e-9 and math.hypot(v_e, v_n) > 1e-9:
@@ -333,9 +363,7 @@ class TitanParafoilVectorEnv(VectorEnv):
             "wind_enu": np.array(w),
             "upwind_heading_error": err,
         }
-        if self.autoreset_mode != AutoresetMode.SAME_STEP:  # SAME_STEP puts it in final_info only
-            self._add_info(infos, td, i)
-        return td
+        return reward, td
 
     def _same_step_reset(self, infos: dict, finals: dict, done: np.ndarray) -> dict:
         for i in np.flatnonzero(done):

@@ -10,8 +10,9 @@ order, as the scalar model, so the batch reproduces it bit for bit.
 Arrays (N envs): ``X`` (N, 15) states (layout of ``titan_env.core.layout``), ``A`` (N, 2) actions,
 ``W`` (N, 3) winds ENU [m/s], ``P`` (N, N_PARAMS) packed model parameters, ``DT`` (N,) control
 steps [s], ``NSUB`` (N,) substeps, ``OBS`` (N, obs_dim) float32 observations (the first 15
-entries are written). Outputs: ``XN`` (N, 15) new states, ``EL`` (N,) elapsed times [s],
-``TOUCHED`` / ``FINITE`` (N,) flags, ``EFFORT`` (N,) control effort of the step [s].
+entries are written). Only the rows listed in ``rows`` (int64 indices) are stepped. Outputs: ``XN``
+(N, 15) new states, ``EL`` (N,) elapsed times [s], ``TOUCHED`` / ``FINITE`` (N,) flags, ``EFFORT``
+(N,) control effort of the step [s].
 """
 
 from __future__ import annotations
@@ -35,17 +36,17 @@ def _step_row(i, X, A, W, P, DT, NSUB, OBS, XN, EL, TOUCHED, FINITE, EFFORT):
 
 
 @nb.njit(cache=True)
-def step_batch(X, A, W, P, DT, NSUB, OBS, XN, EL, TOUCHED, FINITE, EFFORT):
-    """One control step of every row, serially (see the module docstring for the arrays)."""
-    for i in range(X.shape[0]):
-        _step_row(i, X, A, W, P, DT, NSUB, OBS, XN, EL, TOUCHED, FINITE, EFFORT)
+def step_batch(rows, X, A, W, P, DT, NSUB, OBS, XN, EL, TOUCHED, FINITE, EFFORT):
+    """One control step of the given rows (int64 indices), serially (see the module docstring)."""
+    for j in range(rows.shape[0]):
+        _step_row(rows[j], X, A, W, P, DT, NSUB, OBS, XN, EL, TOUCHED, FINITE, EFFORT)
 
 
 @nb.njit(cache=True, parallel=True)
-def step_batch_parallel(X, A, W, P, DT, NSUB, OBS, XN, EL, TOUCHED, FINITE, EFFORT):
+def step_batch_parallel(rows, X, A, W, P, DT, NSUB, OBS, XN, EL, TOUCHED, FINITE, EFFORT):
     """``step_batch`` with the rows spread over numba's threads (``prange``)."""
-    for i in nb.prange(X.shape[0]):
-        _step_row(i, X, A, W, P, DT, NSUB, OBS, XN, EL, TOUCHED, FINITE, EFFORT)
+    for j in nb.prange(rows.shape[0]):
+        _step_row(rows[j], X, A, W, P, DT, NSUB, OBS, XN, EL, TOUCHED, FINITE, EFFORT)
 
 
 @nb.njit(cache=True)
