@@ -11,6 +11,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import titan_env
+from tests.test_vector_env import _assert_info_equal
 from titan_env.core.frames import quat_from_euler
 from titan_env.wrappers import (
     FEATURE_NAMES,
@@ -23,7 +24,6 @@ from titan_env.wrappers import (
     distance_potential,
     target_features,
 )
-from tests.test_vector_env import _assert_info_equal
 
 ENV_ID = titan_env.ENV_ID
 SHORT = {"r0_scale": 0.15}
