@@ -1,10 +1,16 @@
-"""Steps per second of TitanParafoil-v0 against Pendulum-v1, both through gym.make, in one process.
+"""Env steps per second: the native vector env (N = 1, 16, 256, 1024) against the single env, in one run.
 
-    python benchmarks/env_speed.py [--steps 20000] [--repeats 7]
+    python -m benchmarks.env_speed [--steps 20000] [--repeats 5] [--sizes 1 16 256 1024] [--threads T]
 
-Random actions; episodes reset when they end. Each repeat times both envs back to back; the
-figure of merit is the median over repeats of the per-repeat ratio (titan / pendulum), which is
-robust to the load on a shared machine. Numba compilation happens before timing (warm-up).
+Random actions (pre-drawn), default Titan wind; episodes reset when they end (the single env by
+``reset()``, the vector env by its own next-step autoreset). Each vector env is made once and kept
+over the repeats, as in training. Each repeat times the single env
+(``gym.make``, with gymnasium's default wrappers) and then every vector configuration back to back,
+so each ratio compares runs under the same load; the figures are medians over repeats (a shared
+machine's load moves single runs a lot). Numba compilation happens before any timing (warm-up).
+From ``titan_env.vector.PARALLEL_MIN_ENVS`` envs on the vector env chooses between its serial and
+threaded (``prange``) kernels by timing them; the ``serial`` / ``threaded`` rows force one for
+comparison. Pendulum-v1 (single) is timed too, as a reference.
 """
 
 from __future__ import annotations
@@ -16,13 +22,15 @@ import statistics
 import time
 
 import gymnasium as gym
+import numba
 import numpy as np
 
-import titan_env  # noqa: F401
+import titan_env
+from titan_env.vector import PARALLEL_MIN_ENVS
 
 
-def steps_per_second(env_id: str, steps: int, seed: int = 0, **kwargs) -> float:
-    env = gym.make(env_id, **kwargs)
+def single_steps_per_second(env_id: str, steps: int, seed: int = 0) -> float:
+    env = gym.make(env_id)
     env.reset(seed=seed)
     env.action_space.seed(seed)
     actions = [env.action_space.sample() for _ in range(steps)]
@@ -34,33 +42,76 @@ def steps_per_second(env_id: str, steps: int, seed: int = 0, **kwargs) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+def make_vector(n: int, parallel: bool | None, seed: int = 0):
+    """A vector env, reset and stepped 40 times (compile/cache load and the automatic kernel choice)."""
+    venv = gym.make_vec(titan_env.ENV_ID, num_envs=n, parallel=parallel)
+    venv.reset(seed=seed)
+    vector_steps_per_second(venv, 40 * n)
+    return venv
+
+
+def vector_steps_per_second(venv, env_steps: int, seed: int = 0) -> float:
+    n = venv.num_envs
+    actions = np.random.default_rng(seed).uniform(-1, 1, (8, n, 2)).astype(np.float32)
+    calls = max(20, env_steps // n)
+    t0 = time.perf_counter()
+    for k in range(calls):
+        venv.step(actions[k % 8])
+    return calls * n / (time.perf_counter() - t0)
+
+
+def configurations(sizes: list[int]) -> list[tuple[str, int, bool | None]]:
+    configs = [(f"N = {n}", n, None) for n in sizes]
+    configs += [
+        (f"N = {n}, {kind}", n, kind == "threaded")
+        for n in sizes
+        if n >= PARALLEL_MIN_ENVS
+        for kind in ("serial", "threaded")
+    ]
+    return configs
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=20000)
-    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--steps", type=int, default=20000, help="env steps per measurement (default 20000)")
+    parser.add_argument("--repeats", type=int, default=5, help="repeats; the figures are medians (default 5)")
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 16, 256, 1024], help="numbers of envs")
+    parser.add_argument("--threads", type=int, default=None, help="numba threads (default: all)")
     args = parser.parse_args()
-    steps_per_second("TitanParafoil-v0", 500)  # warm-up: numba cache load / compile
-    steps_per_second("Pendulum-v1", 500)
-    titan, pend, ratio = [], [], []
+    if args.threads is not None:
+        numba.set_num_threads(args.threads)
+    configs = configurations(args.sizes)
+    load_before = os.getloadavg()
+    single_steps_per_second(titan_env.ENV_ID, 300)  # warm-up: numba cache load / compile
+    single_steps_per_second("Pendulum-v1", 300)
+    envs = {name: make_vector(n, parallel) for name, n, parallel in configs}
+    single, pendulum = [], []
+    vec: dict[str, list[float]] = {name: [] for name, _, _ in configs}
+    ratio: dict[str, list[float]] = {name: [] for name, _, _ in configs}
     for _ in range(args.repeats):
-        t = steps_per_second("TitanParafoil-v0", args.steps)
-        p = steps_per_second("Pendulum-v1", args.steps)
-        titan.append(t)
-        pend.append(p)
-        ratio.append(t / p)
+        s = single_steps_per_second(titan_env.ENV_ID, args.steps)
+        single.append(s)
+        pendulum.append(single_steps_per_second("Pendulum-v1", args.steps))
+        for name, _, _ in configs:
+            v = vector_steps_per_second(envs[name], args.steps)
+            vec[name].append(v)
+            ratio[name].append(v / s)
     print(
-        f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
-        f"{os.cpu_count()} cores, python {platform.python_version()}, numpy {np.__version__}"
+        f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"python {platform.python_version()}, numpy {np.__version__}, numba {numba.__version__} "
+        f"({numba.get_num_threads()} threads, layer {numba.threading_layer()})"
     )
-    print(
-        f"TitanParafoil-v0 (wind='titan', 6DoF RK4, dt 0.1 s x 4 substeps): "
-        f"median {statistics.median(titan):,.0f} steps/s"
-    )
-    print(f"Pendulum-v1:                                   median {statistics.median(pend):,.0f} steps/s")
-    print(
-        f"ratio titan/pendulum: median {statistics.median(ratio):.2f} "
-        f"(min {min(ratio):.2f}, max {max(ratio):.2f}) over {args.repeats} repeats of {args.steps} steps"
-    )
+    print(f"load average (1, 5, 15 min) before: {load_before}, after: {os.getloadavg()}")
+    print(f"medians over {args.repeats} repeats of {args.steps} env steps; ratio = vector / single in the same repeat")
+    print(f"{'configuration':<28} {'env steps/s':>12} {'ratio':>7} {'(min-max ratio)':>18}")
+    print(f"{'single env (gym.make)':<28} {statistics.median(single):>12,.0f} {1.0:>7.2f}")
+    for name, _, _ in configs:
+        r = ratio[name]
+        print(
+            f"{'vector ' + name:<28} {statistics.median(vec[name]):>12,.0f} {statistics.median(r):>7.2f} "
+            f"{f'({min(r):.2f}-{max(r):.2f})':>18}"
+        )
+    print(f"{'Pendulum-v1 (gym.make)':<28} {statistics.median(pendulum):>12,.0f}")
 
 
 if __name__ == "__main__":

@@ -3,7 +3,9 @@
 ``gym.make_vec("TitanParafoil-v0", num_envs=N, **env_kwargs)`` returns a
 :class:`TitanParafoilVectorEnv`: N independent copies of :class:`~titan_env.env.TitanParafoilEnv`
 whose control steps all run in one compiled numba call (``titan_env.core.batch``), threaded over
-the envs with ``prange`` from ``PARALLEL_MIN_ENVS`` envs on (``parallel=True|False`` forces it).
+the envs with ``prange`` from ``PARALLEL_MIN_ENVS`` envs on when that is faster: the env times both
+kernels now and then and uses the faster (threads lose on a loaded machine); ``parallel=True|False``
+forces one.
 ``vectorization_mode="sync"`` still gives gymnasium's ``SyncVectorEnv`` of single envs.
 
 ## Semantics
@@ -37,13 +39,15 @@ from __future__ import annotations
 
 import copy
 import math
+import statistics
+import time
 from typing import Any
 
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .core.batch import step_batch, step_batch_parallel, titan_wind_batch
+from .core.batch import advance, advance_parallel
 from .core.dynamics import N_PARAMS
 from .core.layout import OBS_WIND, STATE_DIM
 from .core.wind import ConstantWind, NoWind, TitanWind
@@ -70,6 +74,46 @@ def _copy_winds(kwargs: dict | None) -> dict | None:
     out = dict(kwargs)
     out["wind"] = copy.deepcopy(out["wind"])
     return out
+
+
+class _Kernel:
+    """The batch step, serial or threaded. ``parallel=None`` (automatic): every ``REPROBE`` calls,
+    time up to ``PROBE`` calls of each, alternating, and use the faster per stepped env until the next
+    probe; a threaded call slower than twice the serial median ends the probe at once (threads lose
+    badly on a loaded machine). Both kernels give the same numbers, so switching is exact."""
+
+    PROBE, REPROBE = 6, 5000
+
+    def __init__(self, parallel: bool | None) -> None:
+        self.fixed = None if parallel is None else (advance_parallel if parallel else advance)
+        self.best = advance_parallel
+        self.calls = 0
+        self.times: tuple[list, list] = ([], [])
+
+    def __call__(self, rows, *args):
+        if self.fixed is not None:
+            return self.fixed(rows, *args)
+        phase = self.calls % self.REPROBE
+        self.calls += 1
+        if phase >= 2 * self.PROBE + 2:
+            return self.best(rows, *args)
+        k = phase % 2
+        t0 = time.perf_counter()
+        out = (advance, advance_parallel)[k](rows, *args)
+        if phase < 2:  # the first call of each may load or compile it
+            return out
+        serial, threaded = self.times
+        (serial, threaded)[k].append((time.perf_counter() - t0) / max(rows.size, 1))
+        if k == 1 and threaded[-1] > 2 * statistics.median(serial):
+            self._decide(advance)
+        elif phase == 2 * self.PROBE + 1:
+            self._decide(advance_parallel if statistics.median(threaded) < statistics.median(serial) else advance)
+        return out
+
+    def _decide(self, kernel) -> None:
+        self.best = kernel
+        self.times = ([], [])
+        self.calls += 2 * self.PROBE + 2 - self.calls % self.REPROBE  # skip the rest of this probe
 
 
 class TitanParafoilVectorEnv(VectorEnv):
@@ -116,33 +160,45 @@ class TitanParafoilVectorEnv(VectorEnv):
         self.single_action_space = self.envs[0].action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._kernel = (
-            step_batch_parallel if (parallel or (parallel is None and num_envs >= PARALLEL_MIN_ENVS)) else step_batch
-        )
+        self._kernel = _Kernel(parallel if parallel is not None or num_envs >= PARALLEL_MIN_ENVS else False)
         self._noisy = self.envs[0].config.wind_estimate_noise is not None
         self._allocate()
 
     def _allocate(self) -> None:
         n, d = self.num_envs, self.single_observation_space.shape[0]
         z = np.zeros
-        self._x, self._xn = z((n, STATE_DIM)), z((n, STATE_DIM))
+        self._x = z((n, STATE_DIM))
         self._obs = z((n, d), dtype=np.float32)
         self._t, self._effort, self._wind = z(n), z(n), z((n, 3))
         self._p, self._dt, self._nsub = z((n, N_PARAMS)), z(n), z(n, dtype=np.int64)
-        self._weights, self._max_time, self._sigma = z((n, 3)), z(n), z(n)
-        self._el, self._eff_step = z(n), z(n)
-        self._touched, self._finite = z(n, dtype=np.bool_), z(n, dtype=np.bool_)
-        self._kind = z(n, dtype=np.int64)
+        self._weights, self._wu, self._max_time, self._sigma = z((n, 3)), z(n), z(n), z(n)
+        self._el, self._r_step = z(n), z(n)
+        self._touched, self._trunc, self._finite = z(n, dtype=np.bool_), z(n, dtype=np.bool_), z(n, dtype=np.bool_)
+        self._kind, self._titan = z(n, dtype=np.int64), z(n, dtype=np.bool_)
+        self._all_rows = np.arange(n)
+        self._pos, self._vel = z((n, 3)), z((n, 3))
         # Titan wind state (rows of kind _TITAN), laid out for titan_wind_batch
         self._gust, self._wt, self._mean, self._sin, self._cos = z((n, 3)), z(n), z(n), z(n), z(n)
         self._std, self._wpar = z((n, 3)), z((n, 4))
         self._wnoise, self._wk, self._wlen = z((n, _BLOCK, 3)), z(n, dtype=np.int64), z(n, dtype=np.int64)
         self._wrng: list = [None] * n
+        self._ws = (
+            self._gust,
+            self._wt,
+            self._wnoise,
+            self._wk,
+            self._mean,
+            self._sin,
+            self._cos,
+            self._std,
+            self._wpar,
+        )
         # observation-noise white noise (wind_estimate_noise), likewise in blocks per env
         self._onoise, self._ok, self._olen = z((n, _BLOCK, 2)), z(n, dtype=np.int64), z(n, dtype=np.int64)
         self._orng: list = [None] * n
         self._ended = z(n, dtype=np.bool_)
         self._started = False
+        self._any_generic = False
 
     # -- per-env reset ---------------------------------------------------------------------------
 
@@ -164,11 +220,14 @@ class TitanParafoilVectorEnv(VectorEnv):
         self._dt[i], self._nsub[i] = cfg.integrator.dt, cfg.integrator.substeps
         w = cfg.reward
         self._weights[i] = (w.control_effort, w.miss, w.touchdown_speed)
+        self._wu[i] = w.control_effort
         self._max_time[i] = cfg.max_time
         self._obs[i] = obs
         self._ended[i] = False
         wind = env.wind_model
         self._kind[i] = kind = _wind_kind(wind)
+        self._titan[i] = kind == _TITAN
+        self._any_generic = bool((self._kind == _GENERIC).any())
         if kind == _TITAN:
             p = wind.params
             self._gust[i], self._wt[i], self._mean[i] = wind._gust, wind._t, wind.mean_speed
@@ -239,14 +298,17 @@ class TitanParafoilVectorEnv(VectorEnv):
         finals: dict = {}
         running = ~ended
         for _ in range(self.decision_interval):
-            rows = np.flatnonzero(running)
+            rows = self._all_rows if running.all() else np.flatnonzero(running)
             if rows.size == 0:
                 break
             td, tr = self._substep(a, rows, reward, finals)
-            touched |= td
-            truncated |= tr
-            running &= ~(td | tr)
-        infos = self._step_infos(touched)
+            if td is not None:
+                touched |= td
+                running &= ~td
+            if tr is not None:
+                truncated |= tr
+                running &= ~tr
+        infos = self._step_infos()
         if self.autoreset_mode != AutoresetMode.SAME_STEP:  # SAME_STEP puts them in final_info only
             for i, td_info in finals.items():
                 infos = self._add_info(infos, td_info, i)
@@ -261,30 +323,40 @@ class TitanParafoilVectorEnv(VectorEnv):
 
     def _substep(self, a: np.ndarray, rows: np.ndarray, reward: np.ndarray, finals: dict):
         """One control step of the given rows; adds their rewards into ``reward`` and the touchdown
-        infos into ``finals``. Returns the (N,) touched-down and truncated masks of this control step."""
-        self._kernel(
-            rows, self._x, a, self._wind, self._p, self._dt, self._nsub, self._obs,
-            self._xn, self._el, self._touched, self._finite, self._eff_step,
+        infos into ``finals``. Returns the (N,) touched-down and truncated masks of this control step,
+        or None for a mask with no env."""
+        for i in rows[self._titan[rows] & (self._wk[rows] == self._wlen[rows])]:  # refill the gust noise
+            self._wnoise[i] = self._wrng[i].standard_normal((_BLOCK, 3))
+            self._wk[i], self._wlen[i] = 0, _BLOCK
+        n_touched, n_truncated, n_bad = self._kernel(
+            rows, self._x, a, self._wind, self._p, self._dt, self._nsub, self._obs, self._t, self._effort,
+            self._wu, self._max_time, self._titan, self._ws,
+            self._r_step, self._touched, self._trunc, self._finite, self._el, self._pos, self._vel,
         )  # fmt: skip
-        bad = rows[~self._finite[rows]]
-        if bad.size:
-            self._raise_numerical(int(bad[0]), a)
-        self._x[rows] = self._xn[rows]
-        self._t[rows] += self._el[rows]
-        self._effort[rows] += self._eff_step[rows]
-        r = -self._weights[rows, 0] * self._eff_step[rows]
-        active = np.zeros(self.num_envs, dtype=np.bool_)
-        active[rows] = True
-        touched = self._touched & active
-        flying = active & ~touched
-        self._update_winds(flying)
+        if n_bad:
+            self._raise_numerical(int(rows[~self._finite[rows]][0]), a)
+        all_rows = rows.size == self.num_envs
+        touched = truncated = None
+        if n_touched:
+            touched = self._touched.copy() if all_rows else self._rows_mask(rows, self._touched)
+            for i in np.flatnonzero(touched):
+                self._r_step[i], finals[i] = self._touchdown(i, self._r_step[i])
+        if n_truncated:
+            truncated = self._trunc.copy() if all_rows else self._rows_mask(rows, self._trunc)
+        if self._any_generic:
+            self._update_generic_winds(rows)
         if self._noisy:
-            self._observe_wind(active)
-        for j in np.flatnonzero(touched[rows]):
-            i = rows[j]
-            r[j], finals[i] = self._touchdown(i, r[j])
-        reward[rows] += r
-        return touched, flying & (self._t >= self._max_time - 1e-9)
+            self._observe_wind(rows)
+        if all_rows:
+            reward += self._r_step
+        else:
+            reward[rows] += self._r_step[rows]
+        return touched, truncated
+
+    def _rows_mask(self, rows: np.ndarray, flags: np.ndarray) -> np.ndarray:
+        mask = np.zeros(self.num_envs, dtype=np.bool_)
+        mask[rows] = flags[rows]
+        return mask
 
     def _raise_numerical(self, i: int, a: np.ndarray):
         raise NumericalError(
@@ -292,19 +364,10 @@ class TitanParafoilVectorEnv(VectorEnv):
             f"from state {self._x[i].tolist()} with wind {self._wind[i].tolist()}"
         )
 
-    def _update_winds(self, flying: np.ndarray) -> None:
-        """The wind at the end of the step (the next step's wind) of the envs still flying."""
-        titan = flying & (self._kind == _TITAN)
-        if titan.any():
-            for i in np.flatnonzero(titan & (self._wk == self._wlen)):
-                self._wnoise[i] = self._wrng[i].standard_normal((_BLOCK, 3))
-                self._wk[i], self._wlen[i] = 0, _BLOCK
-            rows = np.flatnonzero(titan)
-            titan_wind_batch(
-                rows, self._t, self._x, self._gust, self._wt, self._wnoise, self._wk,
-                self._mean, self._sin, self._cos, self._std, self._wpar, self._wind,
-            )  # fmt: skip
-        for i in np.flatnonzero(flying & (self._kind == _GENERIC)):
+    def _update_generic_winds(self, rows: np.ndarray) -> None:
+        """The next step's wind of the stepped envs still flying whose wind model is Python (not Titan,
+        none or constant): through the model's own ``velocity``."""
+        for i in rows[(self._kind[rows] == _GENERIC) & ~self._touched[rows]]:
             x = self._x[i]
             w = self.envs[i].wind_model.velocity(float(self._t[i]), np.array([x[1], x[0], -x[2]]))
             w = np.asarray(w, dtype=float)
@@ -314,27 +377,22 @@ class TitanParafoilVectorEnv(VectorEnv):
                 )
             self._wind[i] = w
 
-    def _observe_wind(self, rows_mask: np.ndarray) -> None:
-        """Entries 15-16 of the observation: the horizontal wind plus the estimate noise."""
-        for i in np.flatnonzero(rows_mask & (self._ok == self._olen)):
+    def _observe_wind(self, rows: np.ndarray) -> None:
+        """Entries 15-16 of the observation of the stepped envs: the horizontal wind plus the estimate noise."""
+        for i in rows[self._ok[rows] == self._olen[rows]]:
             self._onoise[i] = self._orng[i].standard_normal((_BLOCK, 2))
             self._ok[i], self._olen[i] = 0, _BLOCK
-        rows = np.flatnonzero(rows_mask)
         noise = self._onoise[rows, self._ok[rows]]
         self._obs[rows, OBS_WIND] = self._wind[rows, :2] + self._sigma[rows, None] * noise
         self._ok[rows] += 1
 
-    def _step_infos(self, touched: np.ndarray) -> dict:
-        n = self.num_envs
-        x = self._x
-        pos = np.stack([x[:, 1], x[:, 0], -x[:, 2]], axis=-1)
-        pos[touched, 2] = 0.0
-        vel = np.stack([x[:, 4], x[:, 3], -x[:, 5]], axis=-1)
-        ones = np.ones(n, dtype=np.bool_)
+    def _step_infos(self) -> dict:
+        """The always-present info keys of a step, vectorised (the kernel wrote position and velocity)."""
+        ones = np.ones(self.num_envs, dtype=np.bool_)
         return {
-            "position_enu": pos,
+            "position_enu": self._pos.copy(),
             "_position_enu": ones,
-            "velocity_enu": vel,
+            "velocity_enu": self._vel.copy(),
             "_velocity_enu": ones.copy(),
             "time": self._t.copy(),
             "_time": ones.copy(),

@@ -1,18 +1,24 @@
 """Compiled batch kernels of the native vector environment (``titan_env.vector``).
 
-``step_batch`` advances N independent environments by one control step each, calling the single
-environment's compiled :func:`~titan_env.core.dynamics.control_step` for every row, so a batch row
-and a single environment run the very same machine code. ``step_batch_parallel`` is the same loop
-over ``numba.prange`` (threads over envs). ``titan_wind_batch`` advances the Titan wind
-(:class:`~titan_env.core.wind.TitanWind`) of selected rows with the same arithmetic, in the same
-order, as the scalar model, so the batch reproduces it bit for bit.
+``advance`` moves the listed rows of a batch of independent environments by one control step each,
+calling the single environment's compiled :func:`~titan_env.core.dynamics.control_step` for every
+row, so a batch row and a single environment run the very same machine code; it also does the
+env's per-step bookkeeping (time, effort, running reward, truncation) and advances the Titan wind
+(:class:`~titan_env.core.wind.TitanWind`) of the rows that use it with the scalar model's
+arithmetic in the same order, so the batch reproduces the single env bit for bit.
+``advance_parallel`` is the same loop over ``numba.prange`` (threads over envs).
 
-Arrays (N envs): ``X`` (N, 15) states (layout of ``titan_env.core.layout``), ``A`` (N, 2) actions,
-``W`` (N, 3) winds ENU [m/s], ``P`` (N, N_PARAMS) packed model parameters, ``DT`` (N,) control
-steps [s], ``NSUB`` (N,) substeps, ``OBS`` (N, obs_dim) float32 observations (the first 15
-entries are written). Only the rows listed in ``rows`` (int64 indices) are stepped. Outputs: ``XN``
-(N, 15) new states, ``EL`` (N,) elapsed times [s], ``TOUCHED`` / ``FINITE`` (N,) flags, ``EFFORT``
-(N,) control effort of the step [s].
+Arrays (N envs), updated in place for the stepped rows: ``X`` (N, 15) states (layout of
+``titan_env.core.layout``), ``W`` (N, 3) winds ENU [m/s] (the next step's), ``OBS`` (N, obs_dim)
+float32 observations (the first 15 entries), ``T`` (N,) times [s], ``EFF`` (N,) accumulated
+control effort [s]. Inputs: ``rows`` int64 indices, ``A`` (N, 2) actions, ``P`` (N, N_PARAMS)
+packed model parameters, ``DT`` (N,) control steps [s], ``NSUB`` (N,) substeps, ``WU`` (N,) effort
+weights, ``MAXT`` (N,) time limits [s], ``TITAN`` (N,) bool, ``WS`` the Titan wind state tuple
+(GUST (N, 3), WT (N,) time of the last wind call, NOISE (N, B, 3) pre-drawn white noise, K (N,)
+next noise row, MEAN, SIN, COS (N,), STD (N, 3), PAR (N, 4) = gust_time, reference_height,
+roughness, depth). Outputs per stepped row: ``R`` step reward without the touchdown terms,
+``TOUCHED``, ``TRUNC``, ``FINITE`` flags, ``EL`` elapsed time [s], ``POS`` / ``VEL`` (N, 3) the
+info's ENU position (altitude 0 at touchdown) and velocity. A non-finite row is left as it was.
 """
 
 from __future__ import annotations
@@ -25,54 +31,83 @@ from .dynamics import control_step
 
 
 @nb.njit(cache=True, inline="always")
-def _step_row(i, X, A, W, P, DT, NSUB, OBS, XN, EL, TOUCHED, FINITE, EFFORT):
-    xn, elapsed, touched, finite, effort = control_step(X[i], A[i], W[i], P[i], DT[i], NSUB[i], OBS[i])
-    for j in range(xn.shape[0]):
-        XN[i, j] = xn[j]
-    EL[i] = elapsed
-    TOUCHED[i] = touched
+def _titan_row(i, T, X, GUST, WT, NOISE, K, MEAN, SIN, COS, STD, PAR, W):
+    """TitanWind.velocity(T[i], position of X[i]) for row i, with the scalar model's arithmetic."""
+    dt = T[i] - WT[i]
+    if dt > 0:
+        phi = math.exp(-dt / PAR[i, 0])
+        k = math.sqrt(1 - phi * phi)
+        n = K[i]
+        for c in range(3):
+            GUST[i, c] = phi * GUST[i, c] + k * STD[i, c] * NOISE[i, n, c]
+        K[i] = n + 1
+        WT[i] = T[i]
+    altitude = -X[i, 2]
+    h = min(max(altitude, 0.0), PAR[i, 3])
+    m = MEAN[i] * (math.log1p(h / PAR[i, 2]) / math.log1p(PAR[i, 1] / PAR[i, 2]))
+    W[i, 0] = m * SIN[i] + GUST[i, 0]
+    W[i, 1] = m * COS[i] + GUST[i, 1]
+    W[i, 2] = GUST[i, 2]
+
+
+@nb.njit(cache=True, inline="always")
+def _advance_row(i, X, A, W, P, DT, NSUB, OBS, T, EFF, WU, MAXT, TITAN, WS, R, TOUCHED, TRUNC, FINITE, EL, POS, VEL):
+    """One control step of row i; returns 1 if it touched down, 2 if truncated, 3 if non-finite."""
+    xn, el, touched, finite, eff = control_step(X[i], A[i], W[i], P[i], DT[i], NSUB[i], OBS[i])
+    EL[i] = el
     FINITE[i] = finite
-    EFFORT[i] = effort
+    TOUCHED[i] = False
+    TRUNC[i] = False
+    if not finite:
+        R[i] = 0.0
+        return 3
+    for j in range(xn.shape[0]):
+        X[i, j] = xn[j]
+    T[i] += el
+    EFF[i] += eff
+    R[i] = -WU[i] * eff
+    # the info's ENU position and velocity (titan_env.core.layout's ENU <-> NED permutation)
+    POS[i, 0], POS[i, 1], POS[i, 2] = xn[1], xn[0], -xn[2]
+    VEL[i, 0], VEL[i, 1], VEL[i, 2] = xn[4], xn[3], -xn[5]
+    if touched:
+        POS[i, 2] = 0.0  # the env reports the touchdown altitude as exactly 0
+        TOUCHED[i] = True
+        return 1
+    if TITAN[i]:
+        GUST, WT, NOISE, K, MEAN, SIN, COS, STD, PAR = WS
+        _titan_row(i, T, X, GUST, WT, NOISE, K, MEAN, SIN, COS, STD, PAR, W)
+    if T[i] >= MAXT[i] - 1e-9:
+        TRUNC[i] = True
+        return 2
+    return 0
 
 
 @nb.njit(cache=True)
-def step_batch(rows, X, A, W, P, DT, NSUB, OBS, XN, EL, TOUCHED, FINITE, EFFORT):
-    """One control step of the given rows (int64 indices), serially (see the module docstring)."""
+def advance(rows, X, A, W, P, DT, NSUB, OBS, T, EFF, WU, MAXT, TITAN, WS, R, TOUCHED, TRUNC, FINITE, EL, POS, VEL):
+    """One control step of the given rows, serially; returns the counts (touched down, truncated,
+    non-finite). See the module docstring for the arrays."""
+    n_touched = n_truncated = n_bad = 0
     for j in range(rows.shape[0]):
-        _step_row(rows[j], X, A, W, P, DT, NSUB, OBS, XN, EL, TOUCHED, FINITE, EFFORT)
+        c = _advance_row(
+            rows[j], X, A, W, P, DT, NSUB, OBS, T, EFF, WU, MAXT, TITAN, WS, R, TOUCHED, TRUNC, FINITE, EL, POS, VEL
+        )
+        n_touched += 1 if c == 1 else 0
+        n_truncated += 1 if c == 2 else 0
+        n_bad += 1 if c == 3 else 0
+    return n_touched, n_truncated, n_bad
 
 
 @nb.njit(cache=True, parallel=True)
-def step_batch_parallel(rows, X, A, W, P, DT, NSUB, OBS, XN, EL, TOUCHED, FINITE, EFFORT):
-    """``step_batch`` with the rows spread over numba's threads (``prange``)."""
+def advance_parallel(
+    rows, X, A, W, P, DT, NSUB, OBS, T, EFF, WU, MAXT, TITAN, WS, R, TOUCHED, TRUNC, FINITE, EL, POS, VEL
+):
+    """``advance`` with the rows spread over numba's threads (``prange``)."""
+    n_touched = n_truncated = n_bad = 0
     for j in nb.prange(rows.shape[0]):
-        _step_row(rows[j], X, A, W, P, DT, NSUB, OBS, XN, EL, TOUCHED, FINITE, EFFORT)
-
-
-@nb.njit(cache=True)
-def titan_wind_batch(rows, T, XN, GUST, WT, NOISE, K, MEAN, SIN, COS, STD, PAR, W):
-    """Advance the Titan wind of the given rows to time T[i] at the position of state XN[i] and write
-    the wind into W[i] (ENU), exactly as ``TitanWind.velocity`` does.
-
-    GUST (N, 3) gust state, WT (N,) time of the previous call, NOISE (N, B, 3) pre-drawn white
-    noise with K (N,) the next row to use (the caller refills a block before it runs out), MEAN,
-    SIN, COS (N,) mean speed and the sine and cosine of its direction, STD (N, 3) gust standard
-    deviations, PAR (N, 4) = (gust_time, reference_height, roughness, depth).
-    """
-    for j in range(rows.shape[0]):
-        i = rows[j]
-        dt = T[i] - WT[i]
-        if dt > 0:
-            phi = math.exp(-dt / PAR[i, 0])
-            k = math.sqrt(1 - phi * phi)
-            n = K[i]
-            for c in range(3):
-                GUST[i, c] = phi * GUST[i, c] + k * STD[i, c] * NOISE[i, n, c]
-            K[i] = n + 1
-            WT[i] = T[i]
-        altitude = -XN[i, 2]
-        h = min(max(altitude, 0.0), PAR[i, 3])
-        m = MEAN[i] * (math.log1p(h / PAR[i, 2]) / math.log1p(PAR[i, 1] / PAR[i, 2]))
-        W[i, 0] = m * SIN[i] + GUST[i, 0]
-        W[i, 1] = m * COS[i] + GUST[i, 1]
-        W[i, 2] = GUST[i, 2]
+        c = _advance_row(
+            rows[j], X, A, W, P, DT, NSUB, OBS, T, EFF, WU, MAXT, TITAN, WS, R, TOUCHED, TRUNC, FINITE, EL, POS, VEL
+        )
+        n_touched += 1 if c == 1 else 0
+        n_truncated += 1 if c == 2 else 0
+        n_bad += 1 if c == 3 else 0
+    return n_touched, n_truncated, n_bad
