@@ -110,7 +110,7 @@ def make_native_vec_env(
     shaping_gamma: float | None = None,
     shaping_weight: float = 1.0,
     monitor: bool = True,
-    parallel: bool | None = None,
+    parallel: bool | None = False,
     **env_kwargs: Any,
 ) -> VecEnv:
     """The native vector env with the training options, as an SB3 VecEnv.
@@ -120,6 +120,13 @@ def make_native_vec_env(
     ``shaping_weight`` [1/m]; monitor: wrap in ``VecMonitor`` (episode returns and lengths in the
     logger; with shaping they are the shaped returns, the env's own reward is in
     ``info["reward_env"]``). ``env_kwargs`` are ``gym.make`` keywords (``EnvConfig`` fields).
+
+    parallel: the vector env's kernel, serial by default here. With numba's OpenMP threading layer
+    the threads spin for a while after every threaded step and starve torch on a machine with few
+    cores: on this 2-core machine one torch.tanh of a (256, 64) tensor took ~13 us before and ~4 ms
+    after a threaded env step (``OMP_WAIT_POLICY=passive`` or ``NUMBA_THREADING_LAYER=workqueue``
+    in the environment before start-up removed it: ~10-20 us). On many cores, or with one of those
+    settings, ``parallel=None`` (automatic) or ``True`` pays for large ``num_envs``.
     """
     venv = gym.make_vec(
         titan_env.ENV_ID,
