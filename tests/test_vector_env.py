@@ -97,6 +97,14 @@ def test_titan_wind_trajectories_match_single_envs_across_autoresets(parallel):
     assert counts["terminated"] >= 4 and counts["truncated"] >= 1 and counts["steps_after_end"] >= 5, counts
 
 
+def test_automatic_kernel_choice_changes_no_number():
+    """From PARALLEL_MIN_ENVS envs on the env times its serial and threaded kernels and switches."""
+    native, sync = _pair(8, **SHORT)
+    _run_pair(native, sync, 60, seed=30)
+    kernel = native.unwrapped._kernel
+    assert kernel.fixed is None and min(kernel.probed) >= 2  # both kernels ran, timed at least once
+
+
 def test_same_step_autoreset_matches_single_envs():
     native, sync = _pair(3, mode=AutoresetMode.SAME_STEP, **SHORT)
     counts = _run_pair(native, sync, 200, seed=5, options={"max_time": 8.0})

@@ -89,6 +89,7 @@ class _Kernel:
         self.best = advance_parallel
         self.calls = 0
         self.times: tuple[list, list] = ([], [])
+        self.probed = [0, 0]  # probe calls of (serial, threaded)
 
     def __call__(self, rows, *args):
         if self.fixed is not None:
@@ -100,6 +101,7 @@ class _Kernel:
         k = phase % 2
         t0 = time.perf_counter()
         out = (advance, advance_parallel)[k](rows, *args)
+        self.probed[k] += 1
         if phase < 2:  # the first call of each may load or compile it
             return out
         serial, threaded = self.times
