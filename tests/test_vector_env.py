@@ -92,7 +92,8 @@ def test_make_vec_gives_the_native_env_by_default_and_by_name():
 def test_titan_wind_trajectories_match_single_envs_across_autoresets(parallel):
     """Titan gusts, touchdowns (terminal reward and info) and truncations, then the next episodes."""
     native, sync = _pair(4, parallel=parallel, **SHORT)
-    options = [None, {"max_time": 3.0}, {"r0_scale": 0.1}, {"wind": "titan", "v0_scale": 1.1}]
+    # env 3 flies > 256 steps: its gusts use a second block of pre-drawn noise
+    options = [None, {"max_time": 3.0}, {"r0_scale": 0.1}, {"wind": "titan", "v0_scale": 1.1, "r0_scale": 0.4}]
     counts = _run_pair(native, sync, 300, seed=[11, 12, 13, 14], options=options)
     assert counts["terminated"] >= 4 and counts["truncated"] >= 1 and counts["steps_after_end"] >= 5, counts
 

@@ -201,6 +201,7 @@ class TitanParafoilVectorEnv(VectorEnv):
         self._ended = z(n, dtype=np.bool_)
         self._started = False
         self._any_generic = False
+        self._wmin = 0  # a lower bound on the noise rows left to every Titan wind (refill at 0)
 
     # -- per-env reset ---------------------------------------------------------------------------
 
@@ -238,6 +239,7 @@ class TitanParafoilVectorEnv(VectorEnv):
             left = len(wind._noise) - wind._k
             self._wnoise[i, :left] = wind._noise[wind._k :]
             self._wk[i], self._wlen[i], self._wrng[i] = 0, left, wind._rng
+            self._wmin = min(self._wmin, left)
         if self._noisy:
             self._sigma[i] = cfg.wind_estimate_noise
             self._ok[i], self._olen[i], self._orng[i] = 0, 0, env._noise_rng
@@ -289,7 +291,8 @@ class TitanParafoilVectorEnv(VectorEnv):
             raise RuntimeError("call reset() before step()")
         a = self._actions(actions)
         ended = self._ended.copy()
-        if ended.any() and self.autoreset_mode == AutoresetMode.DISABLED:
+        any_ended = bool(ended.any())
+        if any_ended and self.autoreset_mode == AutoresetMode.DISABLED:
             raise RuntimeError(
                 f"envs {np.flatnonzero(ended).tolist()} have ended; reset them first with "
                 "reset(options={'reset_mask': mask}) (autoreset_mode is DISABLED)"
@@ -300,22 +303,24 @@ class TitanParafoilVectorEnv(VectorEnv):
         finals: dict = {}
         running = ~ended
         for _ in range(self.decision_interval):
-            rows = self._all_rows if running.all() else np.flatnonzero(running)
+            rows = self._all_rows if not any_ended else np.flatnonzero(running)
             if rows.size == 0:
                 break
             td, tr = self._substep(a, rows, reward, finals)
             if td is not None:
                 touched |= td
                 running &= ~td
+                any_ended = True
             if tr is not None:
                 truncated |= tr
                 running &= ~tr
+                any_ended = True
         infos = self._step_infos()
         if self.autoreset_mode != AutoresetMode.SAME_STEP:  # SAME_STEP puts them in final_info only
             for i, td_info in finals.items():
                 infos = self._add_info(infos, td_info, i)
         self._ended = touched | truncated
-        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP and ended.any():
             for i in np.flatnonzero(ended):
                 infos = self._add_info(infos, self._reset_env(i, None, None), i)
         elif self.autoreset_mode == AutoresetMode.SAME_STEP:
@@ -327,9 +332,9 @@ class TitanParafoilVectorEnv(VectorEnv):
         """One control step of the given rows; adds their rewards into ``reward`` and the touchdown
         infos into ``finals``. Returns the (N,) touched-down and truncated masks of this control step,
         or None for a mask with no env."""
-        for i in rows[self._titan[rows] & (self._wk[rows] == self._wlen[rows])]:  # refill the gust noise
-            self._wnoise[i] = self._wrng[i].standard_normal((_BLOCK, 3))
-            self._wk[i], self._wlen[i] = 0, _BLOCK
+        if self._wmin <= 0:  # some Titan wind may have used its last noise row: refill those
+            self._refill_gust_noise()
+        self._wmin -= 1
         n_touched, n_truncated, n_bad = self._kernel(
             rows, self._x, a, self._wind, self._p, self._dt, self._nsub, self._obs, self._t, self._effort,
             self._wu, self._max_time, self._titan, self._ws,
@@ -354,6 +359,15 @@ class TitanParafoilVectorEnv(VectorEnv):
         else:
             reward[rows] += self._r_step[rows]
         return touched, truncated
+
+    def _refill_gust_noise(self) -> None:
+        """Draw the next block of white noise of the Titan winds that have used theirs (from the wind's
+        own generator, as TitanWind does; drawing ahead of need takes the same numbers in the same order)."""
+        for i in np.flatnonzero(self._titan & (self._wk == self._wlen)):
+            self._wnoise[i] = self._wrng[i].standard_normal((_BLOCK, 3))
+            self._wk[i], self._wlen[i] = 0, _BLOCK
+        left = (self._wlen - self._wk)[self._titan]
+        self._wmin = int(left.min()) if left.size else _BLOCK
 
     def _rows_mask(self, rows: np.ndarray, flags: np.ndarray) -> np.ndarray:
         mask = np.zeros(self.num_envs, dtype=np.bool_)
