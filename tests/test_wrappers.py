@@ -23,6 +23,7 @@ from titan_env.wrappers import (
     VectorTargetFeatures,
     distance_potential,
     target_features,
+    with_training_options,
 )
 
 ENV_ID = titan_env.ENV_ID
@@ -89,13 +90,15 @@ def test_decision_interval_sums_the_rewards_of_its_control_steps():
 
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
 def test_vector_wrappers_match_the_single_env_wrappers(mode):
-    gamma = 0.99
-    native = VectorTargetFeatures(
-        VectorPotentialShaping(gym.make_vec(ENV_ID, num_envs=3, autoreset_mode=mode, max_time=6.0, **SHORT), gamma)
-    )
-    sync = _sync(3, [lambda e: TargetFeatures(PotentialShaping(e, gamma))], mode=mode, max_time=6.0, **SHORT)
+    """All three options: native decision interval + vector shaping + vector features against
+    with_training_options on single envs under SyncVectorEnv."""
+    gamma, k = 0.99, 3
+    inner = gym.make_vec(ENV_ID, num_envs=3, autoreset_mode=mode, decision_interval=k, max_time=6.0, **SHORT)
+    native = VectorTargetFeatures(VectorPotentialShaping(inner, gamma, weight=0.7))
+    options = {"decision_interval": k, "features": True, "shaping_gamma": gamma, "shaping_weight": 0.7}
+    sync = _sync(3, [lambda e: with_training_options(e, **options)], mode=mode, max_time=6.0, **SHORT)
     assert native.single_observation_space == sync.single_observation_space
-    assert _assert_same_run(native, sync, 150) >= 6
+    assert _assert_same_run(native, sync, 70) >= 6
 
 
 def test_shaping_telescopes_and_keeps_the_env_reward():

@@ -21,6 +21,8 @@ The raw observation and the env's reward stay the defaults; each option is opt-i
   the ratio of energy to distance, the yaw rate and the brakes; with ``wind_estimate_noise`` set
   also the wind estimate in the heading frame. ``target_features(obs)`` is the pure function.
 
+``with_training_options(env, decision_interval=k, features=True, shaping_gamma=...)`` stacks them on
+a single env in the order ``agents.vec_adapter.make_native_vec_env`` uses on the vector env.
 All vector wrappers handle the three gymnasium autoreset modes (with ``SAME_STEP`` they also map
 ``info["final_obs"]`` / ``info["final_info"]``).
 """
@@ -151,6 +153,26 @@ class TargetFeatures(gym.ObservationWrapper):
 
     def observation(self, observation):
         return target_features(observation, self._g)
+
+
+def with_training_options(
+    env: gym.Env,
+    *,
+    decision_interval: int = 1,
+    features: bool = False,
+    shaping_gamma: float | None = None,
+    shaping_weight: float = 1.0,
+) -> gym.Env:
+    """A single env with the training options, stacked as ``agents.vec_adapter.make_native_vec_env``
+    stacks them on the vector env (decision interval innermost, then shaping, then features), so a
+    policy trained on the vector env flies a plain ``gym.make`` env through it (without shaping)."""
+    if decision_interval != 1:
+        env = DecisionInterval(env, decision_interval)
+    if shaping_gamma is not None:
+        env = PotentialShaping(env, shaping_gamma, weight=shaping_weight)
+    if features:
+        env = TargetFeatures(env)
+    return env
 
 
 # -- vector env ----------------------------------------------------------------------------------
