@@ -1,12 +1,25 @@
 """TitanParafoil-v0 as a native batched vector environment (``gym.make_vec``).
 
-``gym.make_vec("TitanParafoil-v0", num_envs=N, **env_kwargs)`` returns a
-:class:`TitanParafoilVectorEnv`: N independent copies of :class:`~titan_env.env.TitanParafoilEnv`
-whose control steps all run in one compiled numba call (``titan_env.core.batch``), threaded over
-the envs with ``prange`` from ``PARALLEL_MIN_ENVS`` envs on when that is faster: the env times both
-kernels now and then and uses the faster (threads lose on a loaded machine); ``parallel=True|False``
-forces one.
-``vectorization_mode="sync"`` still gives gymnasium's ``SyncVectorEnv`` of single envs.
+``gym.make_vec("TitanParafoil-v0", num_envs=N, **kwargs)`` (the default vectorization mode, or
+``vectorization_mode="vector_entry_point"``) returns a :class:`TitanParafoilVectorEnv`: N independent
+copies of :class:`~titan_env.env.TitanParafoilEnv` whose control steps all run in one compiled numba
+call (``titan_env.core.batch``). ``vectorization_mode="sync"`` still gives gymnasium's
+``SyncVectorEnv`` of single envs.
+
+## Keywords
+* ``num_envs``: N, 1 to 1,000,000.
+* ``autoreset_mode``: ``AutoresetMode.NEXT_STEP`` (default), ``SAME_STEP`` or ``DISABLED`` (below).
+* ``decision_interval``: k control steps per ``step`` (default 1; below).
+* ``parallel``: ``None`` (default) runs serially below ``PARALLEL_MIN_ENVS`` envs and from there times
+  its serial and threaded (``prange``) kernels every few thousand calls and uses the faster (threads
+  lose badly on a loaded machine); ``True`` / ``False`` force threaded / serial. Numba's OpenMP
+  threads spin after a threaded step, which slows other CPU work in the process (torch: see
+  ``agents.vec_adapter``); ``OMP_WAIT_POLICY=passive`` or ``NUMBA_THREADING_LAYER=workqueue`` avoid it.
+* everything else: the single env's keywords (``EnvConfig`` fields), for every env.
+
+The training options (potential-based shaping, target-relative features, and the decision
+interval for a single env) are wrappers in ``titan_env.wrappers``; ``agents.vec_adapter`` gives SB3
+a ``VecEnv`` with all of them.
 
 ## Semantics
 * The same trajectories as N single envs made with the same keywords, seeds and actions, bit for
@@ -31,8 +44,10 @@ forces one.
   whose episode ends within the k steps stops there. The same as ``titan_env.wrappers.DecisionInterval``
   around a single env (bit for bit). The reported reward and the episode return keep their meaning.
 * Wind objects (``wind=`` a model instance) are deep-copied per env so the envs stay independent.
-* A non-finite state raises ``NumericalError`` naming the env; rendering is not supported (use a
-  single env).
+* A non-finite state raises ``NumericalError`` naming the env (the batch is then mid-step: reset
+  it); rendering is not supported (use a single env).
+* ``states`` (N, 15) and ``times`` (N,) give the internal states and episode times; ``envs`` are
+  the per-env single envs that do the resets (do not step them).
 """
 
 from __future__ import annotations
