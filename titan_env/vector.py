@@ -194,7 +194,7 @@ class TitanParafoilVectorEnv(VectorEnv):
         self._kind, self._titan = z(n, dtype=np.int64), z(n, dtype=np.bool_)
         self._all_rows = np.arange(n)
         self._pos, self._vel = z((n, 3)), z((n, 3))
-        # Titan wind state (rows of kind _TITAN), laid out for titan_wind_batch
+        # Titan wind state (rows of kind _TITAN), the WS tuple of core.batch.advance
         self._gust, self._wt, self._mean, self._sin, self._cos = z((n, 3)), z(n), z(n), z(n), z(n)
         self._std, self._wpar = z((n, 3)), z((n, 4))
         self._wnoise, self._wk, self._wlen = z((n, _BLOCK, 3)), z(n, dtype=np.int64), z(n, dtype=np.int64)
@@ -264,7 +264,7 @@ class TitanParafoilVectorEnv(VectorEnv):
         if seed is None or isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             seeds = [None] * n if seed is None else [int(seed) + i for i in range(n)]
         elif isinstance(seed, (list, tuple, np.ndarray)) and len(seed) == n:
-            seeds = list(seed)
+            seeds = [int(s) if isinstance(s, np.integer) else s for s in seed]
         else:
             raise ValueError(f"seed = {seed!r}; allowed: None, an int (env i gets seed + i) or a list of {n} seeds")
         mask = np.ones(n, dtype=np.bool_)
