@@ -180,6 +180,36 @@ def test_boundary_errors_name_what_is_allowed(call, match):
         call(vec)
 
 
+class _BadWind:
+    """A user wind model whose velocity turns bad after some calls."""
+
+    def __init__(self, value, after: int = 3):
+        self.value, self.after, self.calls = value, after, 0
+
+    def reset(self, rng):
+        self.calls = 0
+
+    def velocity(self, t, r_enu):
+        self.calls += 1
+        return np.zeros(3) if self.calls <= self.after else self.value
+
+
+@pytest.mark.parametrize(
+    ("value", "error", "match"),
+    [
+        (np.zeros(2), ValueError, r"env 1: the wind model .* allowed: a finite \(3,\) ENU"),
+        (np.array([np.nan, 0.0, 0.0]), ValueError, "env 1: the wind model"),
+        (np.array([1e300, 0.0, 0.0]), titan_env.NumericalError, "env 1: non-finite state"),
+    ],
+)
+def test_bad_user_winds_name_the_env(value, error, match):
+    vec = gym.make_vec(ENV_ID, num_envs=2)
+    vec.reset(seed=0, options=[None, {"wind": _BadWind(value)}])
+    with pytest.raises(error, match=match):
+        for _ in range(10):
+            vec.step(np.zeros((2, 2)))
+
+
 def test_construction_errors():
     with pytest.raises(ValueError, match="num_envs"):
         TitanParafoilVectorEnv(num_envs=0)
