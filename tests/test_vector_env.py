@@ -180,6 +180,25 @@ def test_boundary_errors_name_what_is_allowed(call, match):
         call(vec)
 
 
+def test_gymnasium_vector_wrappers_work_on_it():
+    """RecordEpisodeStatistics (which relies on the next-step autoreset) records the episodes' returns."""
+    from gymnasium.wrappers.vector import ClipAction, RecordEpisodeStatistics
+
+    vec = RecordEpisodeStatistics(ClipAction(gym.make_vec(ENV_ID, num_envs=2, **SHORT)))
+    vec.reset(seed=1)
+    returns, recorded = np.zeros(2), []
+    for _ in range(300):
+        _, reward, terminated, truncated, info = vec.step(np.full((2, 2), 0.5))
+        returns += reward
+        for i in np.flatnonzero(terminated | truncated):
+            assert info["_episode"][i]
+            recorded.append((info["episode"]["r"][i], returns[i]))
+            returns[i] = 0.0
+    assert len(recorded) >= 2
+    for got, expected in recorded:
+        assert got == pytest.approx(expected, rel=1e-6)
+
+
 class _BadWind:
     """A user wind model whose velocity turns bad after some calls."""
 
