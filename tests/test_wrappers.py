@@ -11,7 +11,6 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import titan_env
-from tests.test_vector_env import _assert_info_equal
 from titan_env.core.frames import quat_from_euler
 from titan_env.wrappers import (
     FEATURE_NAMES,
@@ -28,6 +27,20 @@ from titan_env.wrappers import (
 
 ENV_ID = titan_env.ENV_ID
 SHORT = {"r0_scale": 0.15}
+
+
+def _assert_info_equal(a: dict, b: dict, where: str) -> None:
+    """Vectorised infos equal key by key, masks, dtypes and values (as in test_vector_env.py)."""
+    assert set(a) == set(b), f"{where}: info keys {sorted(a)} != {sorted(b)}"
+    for key in a:
+        if isinstance(a[key], dict):
+            _assert_info_equal(a[key], b[key], f"{where}/{key}")
+        elif a[key].dtype == object:
+            for x, y in zip(a[key], b[key], strict=True):
+                assert (x is None and y is None) or np.array_equal(x, y), f"{where}: {key}"
+        else:
+            assert a[key].dtype == b[key].dtype, f"{where}: {key} dtype {a[key].dtype} != {b[key].dtype}"
+            np.testing.assert_array_equal(a[key], b[key], err_msg=f"{where}: {key}")
 
 
 def _sync(n, wrappers, mode=AutoresetMode.NEXT_STEP, **kwargs):
