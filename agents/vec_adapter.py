@@ -121,11 +121,12 @@ def make_native_vec_env(
     logger; with shaping they are the shaped returns, the env's own reward is in
     ``info["reward_env"]``). ``env_kwargs`` are ``gym.make`` keywords (``EnvConfig`` fields).
 
-    parallel: the vector env's kernel, serial by default here. With numba's OpenMP threading layer
-    the threads spin for a while after every threaded step and starve torch on a machine with few
-    cores: on this 2-core machine one torch.tanh of a (256, 64) tensor took ~13 us before and ~4 ms
-    after a threaded env step (``OMP_WAIT_POLICY=passive`` or ``NUMBA_THREADING_LAYER=workqueue``
-    in the environment before start-up removed it: ~10-20 us). On many cores, or with one of those
+    parallel: the vector env's kernel, serial by default (the vector env's default too). With numba's
+    OpenMP threading layer the threads spin for a while after every threaded step and starve torch
+    on a machine with few cores: ``python -m benchmarks.numba_threads_vs_torch`` measured a
+    torch.tanh of a (256, 64) tensor at 5.5 us before and 16 ms after one threaded env step on this
+    2-core machine under load, and 13.5 us / 5.4 us after it with ``OMP_WAIT_POLICY=passive`` /
+    ``NUMBA_THREADING_LAYER=workqueue`` set before start-up. On many cores, or with one of those
     settings, ``parallel=None`` (automatic) or ``True`` pays for large ``num_envs``.
     """
     venv = gym.make_vec(

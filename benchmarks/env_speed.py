@@ -8,9 +8,10 @@ over the repeats, as in training. Each repeat times the single env
 (``gym.make``, with gymnasium's default wrappers) and then every vector configuration back to back,
 so each ratio compares runs under the same load; the figures are medians over repeats (a shared
 machine's load moves single runs a lot). Numba compilation happens before any timing (warm-up).
-From ``titan_env.vector.PARALLEL_MIN_ENVS`` envs on the vector env chooses between its serial and
-threaded (``prange``) kernels by timing them; the ``serial`` / ``threaded`` rows force one for
-comparison. Pendulum-v1 (single) is timed too, as a reference.
+The plain ``N = n`` rows are the vector env's default (serial kernel); from
+``titan_env.vector.PARALLEL_MIN_ENVS`` envs on, ``threaded`` rows use its ``prange`` kernel
+(``parallel=True``) and ``automatic`` rows let it choose by timing both (``parallel=None``).
+Pendulum-v1 (single) is timed too, as a reference.
 """
 
 from __future__ import annotations
@@ -61,12 +62,12 @@ def vector_steps_per_second(venv, env_steps: int, seed: int = 0) -> float:
 
 
 def configurations(sizes: list[int]) -> list[tuple[str, int, bool | None]]:
-    configs = [(f"N = {n}", n, None) for n in sizes]
+    configs = [(f"N = {n}", n, False) for n in sizes]
     configs += [
-        (f"N = {n}, {kind}", n, kind == "threaded")
+        (f"N = {n}, {kind}", n, parallel)
         for n in sizes
         if n >= PARALLEL_MIN_ENVS
-        for kind in ("serial", "threaded")
+        for kind, parallel in (("threaded", True), ("automatic", None))
     ]
     return configs
 

@@ -17,7 +17,7 @@ ENV_ID = titan_env.ENV_ID
 SHORT = {"r0_scale": 0.15}
 
 
-def _pair(n: int, mode=AutoresetMode.NEXT_STEP, parallel=None, **kwargs):
+def _pair(n: int, mode=AutoresetMode.NEXT_STEP, parallel=False, **kwargs):
     native = gym.make_vec(ENV_ID, num_envs=n, autoreset_mode=mode, parallel=parallel, **kwargs)
     sync = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode}, **kwargs)
     return native, sync
@@ -100,7 +100,7 @@ def test_titan_wind_trajectories_match_single_envs_across_autoresets(parallel):
 
 def test_automatic_kernel_choice_changes_no_number():
     """From PARALLEL_MIN_ENVS envs on the env times its serial and threaded kernels and switches."""
-    native, sync = _pair(8, **SHORT)
+    native, sync = _pair(8, parallel=None, **SHORT)
     _run_pair(native, sync, 60, seed=30)
     kernel = native.unwrapped._kernel
     assert kernel.fixed is None and min(kernel.probed) >= 2  # both kernels ran, timed at least once

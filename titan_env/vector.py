@@ -10,11 +10,14 @@ call (``titan_env.core.batch``). ``vectorization_mode="sync"`` still gives gymna
 * ``num_envs``: N, 1 to 1,000,000.
 * ``autoreset_mode``: ``AutoresetMode.NEXT_STEP`` (default), ``SAME_STEP`` or ``DISABLED`` (below).
 * ``decision_interval``: k control steps per ``step`` (default 1; below).
-* ``parallel``: ``None`` (default) runs serially below ``PARALLEL_MIN_ENVS`` envs and from there times
-  its serial and threaded (``prange``) kernels every few thousand calls and uses the faster (threads
-  lose badly on a loaded machine); ``True`` / ``False`` force threaded / serial. Numba's OpenMP
-  threads spin after a threaded step, which slows other CPU work in the process (torch: see
-  ``agents.vec_adapter``); ``OMP_WAIT_POLICY=passive`` or ``NUMBA_THREADING_LAYER=workqueue`` avoid it.
+* ``parallel``: ``False`` (default) steps the envs in one thread; ``True`` spreads them over numba's
+  threads (``prange``); ``None`` chooses: serial below ``PARALLEL_MIN_ENVS`` envs, from there it times
+  both kernels every couple of thousand calls and uses the faster, falling back to serial at once
+  when threaded calls turn slow. Serial is the default because on a small shared machine threads lose
+  badly whenever it is loaded (``benchmarks/env_speed.py`` shows both), and numba's OpenMP threads
+  spin after a threaded step, which slows other CPU work in the process (torch: see
+  ``agents.vec_adapter``; ``OMP_WAIT_POLICY=passive`` or ``NUMBA_THREADING_LAYER=workqueue`` avoid
+  that). On many free cores ``parallel=None`` or ``True`` pays for large N.
 * everything else: the single env's keywords (``EnvConfig`` fields), for every env.
 
 The training options (potential-based shaping, target-relative features, and the decision
@@ -68,7 +71,7 @@ from .core.layout import OBS_WIND, STATE_DIM
 from .core.wind import ConstantWind, NoWind, TitanWind
 from .env import NumericalError, TitanParafoilEnv
 
-#: From this many envs on, the batch step runs threaded (``prange``) unless ``parallel`` says otherwise.
+#: With ``parallel=None``, from this many envs on the env times its threaded kernel against the serial one.
 PARALLEL_MIN_ENVS = 8
 _BLOCK = 256  # white-noise rows drawn at a time (TitanWind draws the same blocks)
 _GENERIC, _STATIC, _TITAN = 0, 1, 2
@@ -92,19 +95,22 @@ def _copy_winds(kwargs: dict | None) -> dict | None:
 
 
 class _Kernel:
-    """The batch step, serial or threaded. ``parallel=None`` (automatic): every ``REPROBE`` calls,
-    time up to ``PROBE`` calls of each, alternating, and use the faster per stepped env until the next
-    probe; a threaded call slower than twice the serial median ends the probe at once (threads lose
-    badly on a loaded machine). Both kernels give the same numbers, so switching is exact."""
+    """The batch step: serial, threaded, or automatic (``parallel=None``). Automatic: every
+    ``REPROBE`` calls, time up to ``PROBE`` calls of each kernel, alternating, and use the faster per
+    stepped env; a threaded call slower than twice the serial time falls back to serial at once, in a
+    probe or after it (threads lose badly, and suddenly, on a loaded machine). Both kernels give the
+    same numbers, so switching is exact."""
 
-    PROBE, REPROBE = 6, 5000
+    PROBE, REPROBE = 6, 2000
 
     def __init__(self, parallel: bool | None) -> None:
         self.fixed = None if parallel is None else (advance_parallel if parallel else advance)
-        self.best = advance_parallel
+        self.best = advance
+        self.serial_time = math.inf  # per stepped env [s], median of the last probe
         self.calls = 0
         self.times: tuple[list, list] = ([], [])
         self.probed = [0, 0]  # probe calls of (serial, threaded)
+        self.fallbacks = 0  # threaded -> serial switches between probes
 
     def __call__(self, rows, *args):
         if self.fixed is not None:
@@ -112,7 +118,14 @@ class _Kernel:
         phase = self.calls % self.REPROBE
         self.calls += 1
         if phase >= 2 * self.PROBE + 2:
-            return self.best(rows, *args)
+            if self.best is advance:
+                return advance(rows, *args)
+            t0 = time.perf_counter()
+            out = advance_parallel(rows, *args)
+            if (time.perf_counter() - t0) / max(rows.size, 1) > 2 * self.serial_time:
+                self.best = advance  # until the next probe
+                self.fallbacks += 1
+            return out
         k = phase % 2
         t0 = time.perf_counter()
         out = (advance, advance_parallel)[k](rows, *args)
@@ -121,10 +134,11 @@ class _Kernel:
             return out
         serial, threaded = self.times
         (serial, threaded)[k].append((time.perf_counter() - t0) / max(rows.size, 1))
-        if k == 1 and threaded[-1] > 2 * statistics.median(serial):
+        self.serial_time = statistics.median(serial)
+        if k == 1 and threaded[-1] > 2 * self.serial_time:
             self._decide(advance)
         elif phase == 2 * self.PROBE + 1:
-            self._decide(advance_parallel if statistics.median(threaded) < statistics.median(serial) else advance)
+            self._decide(advance_parallel if statistics.median(threaded) < self.serial_time else advance)
         return out
 
     def _decide(self, kernel) -> None:
@@ -143,7 +157,7 @@ class TitanParafoilVectorEnv(VectorEnv):
         num_envs: int = 1,
         *,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-        parallel: bool | None = None,
+        parallel: bool | None = False,
         decision_interval: int = 1,
         render_mode: str | None = None,
         **kwargs: Any,
@@ -177,7 +191,7 @@ class TitanParafoilVectorEnv(VectorEnv):
         self.single_action_space = self.envs[0].action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._kernel = _Kernel(parallel if parallel is not None or num_envs >= PARALLEL_MIN_ENVS else False)
+        self._kernel = _Kernel(False if parallel is None and num_envs < PARALLEL_MIN_ENVS else parallel)
         self._noisy = self.envs[0].config.wind_estimate_noise is not None
         self._allocate()
 
