@@ -57,15 +57,13 @@ from __future__ import annotations
 
 import copy
 import math
-import statistics
-import time
 from typing import Any
 
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .core.batch import advance, advance_parallel
+from .core.batch import BatchKernel
 from .core.dynamics import N_PARAMS
 from .core.layout import OBS_WIND, STATE_DIM
 from .core.wind import ConstantWind, NoWind, TitanWind
@@ -92,59 +90,6 @@ def _copy_winds(kwargs: dict | None) -> dict | None:
     out = dict(kwargs)
     out["wind"] = copy.deepcopy(out["wind"])
     return out
-
-
-class _Kernel:
-    """The batch step: serial, threaded, or automatic (``parallel=None``). Automatic: every
-    ``REPROBE`` calls, time up to ``PROBE`` calls of each kernel, alternating, and use the faster per
-    stepped env; a threaded call slower than twice the serial time falls back to serial at once, in a
-    probe or after it (threads lose badly, and suddenly, on a loaded machine). Both kernels give the
-    same numbers, so switching is exact."""
-
-    PROBE, REPROBE = 6, 2000
-
-    def __init__(self, parallel: bool | None) -> None:
-        self.fixed = None if parallel is None else (advance_parallel if parallel else advance)
-        self.best = advance
-        self.serial_time = math.inf  # per stepped env [s], median of the last probe
-        self.calls = 0
-        self.times: tuple[list, list] = ([], [])
-        self.probed = [0, 0]  # probe calls of (serial, threaded)
-        self.fallbacks = 0  # threaded -> serial switches between probes
-
-    def __call__(self, rows, *args):
-        if self.fixed is not None:
-            return self.fixed(rows, *args)
-        phase = self.calls % self.REPROBE
-        self.calls += 1
-        if phase >= 2 * self.PROBE + 2:
-            if self.best is advance:
-                return advance(rows, *args)
-            t0 = time.perf_counter()
-            out = advance_parallel(rows, *args)
-            if (time.perf_counter() - t0) / max(rows.size, 1) > 2 * self.serial_time:
-                self.best = advance  # until the next probe
-                self.fallbacks += 1
-            return out
-        k = phase % 2
-        t0 = time.perf_counter()
-        out = (advance, advance_parallel)[k](rows, *args)
-        self.probed[k] += 1
-        if phase < 2:  # the first call of each may load or compile it
-            return out
-        serial, threaded = self.times
-        (serial, threaded)[k].append((time.perf_counter() - t0) / max(rows.size, 1))
-        self.serial_time = statistics.median(serial)
-        if k == 1 and threaded[-1] > 2 * self.serial_time:
-            self._decide(advance)
-        elif phase == 2 * self.PROBE + 1:
-            self._decide(advance_parallel if statistics.median(threaded) < self.serial_time else advance)
-        return out
-
-    def _decide(self, kernel) -> None:
-        self.best = kernel
-        self.times = ([], [])
-        self.calls += 2 * self.PROBE + 2 - self.calls % self.REPROBE  # skip the rest of this probe
 
 
 class TitanParafoilVectorEnv(VectorEnv):
@@ -191,7 +136,7 @@ class TitanParafoilVectorEnv(VectorEnv):
         self.single_action_space = self.envs[0].action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._kernel = _Kernel(False if parallel is None and num_envs < PARALLEL_MIN_ENVS else parallel)
+        self._kernel = BatchKernel(False if parallel is None and num_envs < PARALLEL_MIN_ENVS else parallel)
         self._noisy = self.envs[0].config.wind_estimate_noise is not None
         self._allocate()
 

@@ -6,7 +6,8 @@ row, so a batch row and a single environment run the very same machine code; it 
 env's per-step bookkeeping (time, effort, running reward, truncation) and advances the Titan wind
 (:class:`~titan_env.core.wind.TitanWind`) of the rows that use it with the scalar model's
 arithmetic in the same order, so the batch reproduces the single env bit for bit.
-``advance_parallel`` is the same loop over ``numba.prange`` (threads over envs).
+``advance_parallel`` is the same loop over ``numba.prange`` (threads over envs); ``BatchKernel``
+calls one of them (serial, threaded, or chosen by timing).
 
 Arrays (N envs), updated in place for the stepped rows: ``X`` (N, 15) states (layout of
 ``titan_env.core.layout``), ``W`` (N, 3) winds ENU [m/s] (the next step's), ``OBS`` (N, obs_dim)
@@ -24,6 +25,8 @@ info's ENU position (altitude 0 at touchdown) and velocity. A non-finite row is 
 from __future__ import annotations
 
 import math
+import statistics
+import time
 
 import numba as nb
 
@@ -111,3 +114,56 @@ def advance_parallel(
         n_truncated += 1 if c == 2 else 0
         n_bad += 1 if c == 3 else 0
     return n_touched, n_truncated, n_bad
+
+
+class BatchKernel:
+    """The batch step: serial, threaded, or automatic (``parallel=None``). Automatic: every
+    ``REPROBE`` calls, time up to ``PROBE`` calls of each kernel, alternating, and use the faster per
+    stepped env; a threaded call slower than twice the serial time falls back to serial at once, in a
+    probe or after it (threads lose badly, and suddenly, on a loaded machine). Both kernels give the
+    same numbers, so switching is exact."""
+
+    PROBE, REPROBE = 6, 2000
+
+    def __init__(self, parallel: bool | None) -> None:
+        self.fixed = None if parallel is None else (advance_parallel if parallel else advance)
+        self.best = advance
+        self.serial_time = math.inf  # per stepped env [s], median of the last probe
+        self.calls = 0
+        self.times: tuple[list, list] = ([], [])
+        self.probed = [0, 0]  # probe calls of (serial, threaded)
+        self.fallbacks = 0  # threaded -> serial switches between probes
+
+    def __call__(self, rows, *args):
+        if self.fixed is not None:
+            return self.fixed(rows, *args)
+        phase = self.calls % self.REPROBE
+        self.calls += 1
+        if phase >= 2 * self.PROBE + 2:
+            if self.best is advance:
+                return advance(rows, *args)
+            t0 = time.perf_counter()
+            out = advance_parallel(rows, *args)
+            if (time.perf_counter() - t0) / max(rows.size, 1) > 2 * self.serial_time:
+                self.best = advance  # until the next probe
+                self.fallbacks += 1
+            return out
+        k = phase % 2
+        t0 = time.perf_counter()
+        out = (advance, advance_parallel)[k](rows, *args)
+        self.probed[k] += 1
+        if phase < 2:  # the first call of each may load or compile it
+            return out
+        serial, threaded = self.times
+        (serial, threaded)[k].append((time.perf_counter() - t0) / max(rows.size, 1))
+        self.serial_time = statistics.median(serial)
+        if k == 1 and threaded[-1] > 2 * self.serial_time:
+            self._decide(advance)
+        elif phase == 2 * self.PROBE + 1:
+            self._decide(advance_parallel if statistics.median(threaded) < self.serial_time else advance)
+        return out
+
+    def _decide(self, kernel) -> None:
+        self.best = kernel
+        self.times = ([], [])
+        self.calls += 2 * self.PROBE + 2 - self.calls % self.REPROBE  # skip the rest of this probe
