@@ -2,11 +2,14 @@
 
     python evaluate.py --policies expert,residual,ppo,homing,unguided --grid paper --wind titan \
         --seeds 3 --workers 2 --out runs/eval
+    python evaluate.py --policies expert,runs/ppo_20260101-120000/best --out runs/eval_mine
     python evaluate.py --report-only runs/eval
 
 Without --policies, the registered policies that load are evaluated and the others skipped with a
-warning; an explicit --policies list refuses to start if any of them is missing. See
-agents/evaluation.py for the outputs.
+warning; an explicit --policies list refuses to start if any of them is missing. A --policies item
+that is not a registered name is a trained-agent directory (a train.py run directory, its best/,
+or models/<name>/), labelled by the directory's name (``<run>/best`` for a best/ directory).
+Interrupted (Ctrl-C, SIGTERM, SIGKILL), the same command resumes. See agents/evaluation/.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from __future__ import annotations
 import argparse
 import logging
 import shlex
+import signal
 import sys
 
 from agents.evaluation import (
@@ -24,6 +28,7 @@ from agents.evaluation import (
     EvalConfig,
     build_report,
     check_policies,
+    resolve_policies,
     run_evaluation,
 )
 
@@ -45,7 +50,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument(
         "--policies",
-        help=f"comma-separated policy names (default: those of {','.join(DEFAULT_POLICIES)} that are available)",
+        help="comma-separated policy names or trained-agent directories "
+        f"(default: those of {','.join(DEFAULT_POLICIES)} that are available)",
     )
     p.add_argument("--grid", default="paper", help=f"one of {', '.join(GRIDS)} (default: paper)")
     p.add_argument("--wind", default="titan", help=f"one of {', '.join(WINDS)} (default: titan)")
@@ -60,6 +66,61 @@ def parse_args(argv=None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+def _policies(arg: str | None) -> tuple[tuple[str, ...], dict[str, str]]:
+    import agents
+
+    if arg is not None:
+        items = [p.strip() for p in arg.split(",") if p.strip()]
+        return resolve_policies(items, agents.available_policies())
+    problems = check_policies(DEFAULT_POLICIES)
+    for name, why in problems.items():
+        print(f"warning: skipping policy {name!r}: {why}", file=sys.stderr)
+    policies = tuple(p for p in DEFAULT_POLICIES if p not in problems)
+    if not policies:
+        sys.exit("error: none of the default policies is available")
+    return policies, {}
+
+
+class _Progress:
+    """The console during a run: a tqdm bar; counts the episodes saved."""
+
+    def __init__(self, disable: bool) -> None:
+        self.disable, self.bar, self.total, self.done = disable, None, 0, 0
+
+    def __call__(self, event: dict) -> None:
+        from tqdm import tqdm
+
+        if "total" in event:
+            self.total, self.done = event["total"], event["done"]
+            self.bar = tqdm(total=self.total, initial=self.done, unit="episode", disable=self.disable)
+            return
+        self.done += 1
+        self.bar.update(1)
+        self.bar.set_postfix_str(f"{event['policy']} r0x{event['r0_scale']:g} v0x{event['v0_scale']:g}", refresh=False)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _print_summary(summary: dict, out: str, policies) -> None:
+    print(
+        f"{summary['n_episodes']} episodes ({summary['n_completed']} completed, {summary['n_failed']} failed) "
+        f"in {out}: results.csv, summary.json, report.md, plots"
+    )
+    for policy in policies:
+        o = summary["policies"].get(policy, {}).get("overall")
+        if o and o["n"] > o["n_failed"]:
+            print(
+                f"  {policy:>10s}: median miss {o['median']:7.2f} m, mean {o['mean']:7.2f} m, "
+                f"worst {o['worst']:7.2f} m, within 5 m {o['success_5m'] * 100:3.0f} %"
+            )
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
@@ -72,19 +133,12 @@ def main(argv=None) -> int:
         return 0
 
     command = "python " + " ".join(shlex.quote(a) for a in (sys.argv if argv is None else ["evaluate.py", *argv]))
-    if args.policies is None:
-        problems = check_policies(DEFAULT_POLICIES)
-        for name, why in problems.items():
-            print(f"warning: skipping policy {name!r}: {why}", file=sys.stderr)
-        policies = tuple(p for p in DEFAULT_POLICIES if p not in problems)
-        if not policies:
-            sys.exit("error: none of the default policies is available")
-    else:
-        policies = tuple(p.strip() for p in args.policies.split(",") if p.strip())
     extra = {} if args.workers is None else {"workers": args.workers}
     try:
+        policies, agent_dirs = _policies(args.policies)
         config = EvalConfig(
             policies=policies,
+            agent_dirs=agent_dirs,
             grid=args.grid,
             wind=args.wind,
             seeds=args.seeds,
@@ -96,35 +150,31 @@ def main(argv=None) -> int:
         )
     except ValueError as exc:
         sys.exit(f"error: {exc}")
+    return _run(config, args)
 
-    from tqdm import tqdm
 
-    bar = None
-
-    def progress(event: dict) -> None:
-        nonlocal bar
-        if "total" in event:
-            bar = tqdm(total=event["total"], initial=event["done"], unit="episode", disable=args.no_progress)
-            return
-        bar.update(1)
-        bar.set_postfix_str(f"{event['policy']} r0x{event['r0_scale']:g} v0x{event['v0_scale']:g}", refresh=False)
-
+def _run(config: EvalConfig, args) -> int:
+    progress = _Progress(args.no_progress)
+    old_term = signal.signal(signal.SIGTERM, _interrupt)  # SIGTERM ends the run as Ctrl-C does
     try:
-        df = run_evaluation(config, progress=progress)
+        run_evaluation(config, progress=progress, report=False)
+        summary = build_report(config.out)
     except ValueError as exc:
+        progress.close()
         sys.exit(f"error: {exc}")
+    except KeyboardInterrupt:
+        progress.close()
+        print(
+            f"interrupted: {progress.done} of {progress.total} episodes are saved in {config.out}/results.csv; "
+            "run the same command again to resume",
+            file=sys.stderr,
+        )
+        return 130
     finally:
-        if bar is not None:
-            bar.close()
-    failed = int(df["failed"].sum())
-    print(f"{len(df)} episodes ({failed} failed) in {config.out}: results.csv, summary.json, report.md, plots")
-    for policy in config.policies:
-        sub = df[(df["policy"] == policy) & (df["failed"] == 0)]["miss_distance"]
-        if len(sub):
-            print(
-                f"  {policy:>10s}: median miss {sub.median():7.2f} m, mean {sub.mean():7.2f} m, "
-                f"worst {sub.max():7.2f} m"
-            )
+        signal.signal(signal.SIGTERM, old_term)
+    progress.close()
+    _print_summary(summary, config.out, config.policies)
+    print(f"report: {config.out}/report.md")
     return 0
 
 

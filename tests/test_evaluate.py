@@ -1,11 +1,10 @@
-"""agents.evaluation and evaluate.py: statistics by hand, end to end on tiny settings."""
+"""evaluate.py and agents.evaluation end to end on tiny settings (the statistics, the results file, the
+signals and the reproduction of committed rows have their own tests/test_evaluation_*.py files)."""
 
 from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,19 +14,13 @@ import pytest
 import agents
 from agents.evaluation import (
     DETERMINISTIC_COLUMNS,
+    EpisodeRunner,
     EvalConfig,
-    bootstrap_ci,
+    Task,
     episode_seed,
-    miss_statistics,
-    paired_differences,
     read_results,
     run_evaluation,
-    summarize,
 )
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-import evaluate  # noqa: E402
 
 REPORT_FILES = (
     "report.md",
@@ -40,60 +33,6 @@ REPORT_FILES = (
     "trajectories_r0_0.8_v0_1_seed_0.png",
     "trajectories_r0_1.2_v0_1_seed_0.png",
 )
-
-
-# -- statistics ------------------------------------------------------------------------------------
-
-
-def test_miss_statistics_by_hand():
-    miss = [0.5, 2.0, 4.0, 8.0, 12.0, np.nan]
-    failed = [0, 0, 0, 0, 0, 1]
-    s = miss_statistics(miss, failed)
-    assert s["n"] == 6 and s["n_failed"] == 1
-    assert s["median"] == 4.0 and s["cep50"] == 4.0
-    assert s["mean"] == pytest.approx(26.5 / 5)
-    assert s["p95"] == pytest.approx(8.0 + 0.8 * 4.0)  # linear interpolation: rank 0.95 * 4 = 3.8
-    assert s["worst"] == 12.0
-    assert s["success_1m"] == pytest.approx(1 / 6)  # the failed episode counts as a miss
-    assert s["success_5m"] == pytest.approx(3 / 6)
-    assert s["success_10m"] == pytest.approx(4 / 6)
-
-
-def test_bootstrap_ci_contains_mean_and_is_reproducible():
-    x = np.random.default_rng(1).normal(10.0, 1.0, 200)
-    lo, hi = bootstrap_ci(x, np.mean, 1000, seed=3)
-    assert lo < 10.0 < hi and hi - lo < 0.5
-    assert bootstrap_ci(x, np.mean, 1000, seed=3) == (lo, hi)
-    assert bootstrap_ci(x, np.mean, 1000, seed=4) != (lo, hi)
-    assert bootstrap_ci([2.0], np.median) == (2.0, 2.0)
-
-
-def test_paired_differences_on_a_tiny_table():
-    rows = [
-        ("expert", 1.0, 1.0, 0, 1.0, 0),
-        ("expert", 1.0, 1.0, 1, 2.0, 0),
-        ("expert", 0.8, 1.0, 0, 3.0, 0),
-        ("homing", 1.0, 1.0, 0, 4.0, 0),
-        ("homing", 1.0, 1.0, 1, 3.0, 0),
-        ("homing", 0.8, 1.0, 0, np.nan, 1),
-    ]
-    df = pd.DataFrame(rows, columns=["policy", "r0_scale", "v0_scale", "seed", "miss_distance", "failed"])
-    d = paired_differences(df, "expert")
-    assert sorted(d["difference"]) == [1.0, 3.0]  # the failed pair is left out
-    s = summarize(
-        df.assign(
-            touchdown_speed=1.0,
-            control_effort=1.0,
-            flight_time=1.0,
-            upwind_heading_error=0.0,
-            wall_time=0.1,
-            planner_time=np.nan,
-        ),
-        n_samples=200,
-    )
-    paired = s["paired_vs_expert"]["homing"]
-    assert paired["n_pairs"] == 2 and paired["mean"] == 2.0 and paired["median"] == 2.0
-    assert paired["mean_ci95"][0] >= 1.0 and paired["mean_ci95"][1] <= 3.0
 
 
 def test_episode_seed_depends_on_cell_and_index_only():
@@ -109,14 +48,15 @@ def test_episode_seed_depends_on_cell_and_index_only():
     "argv, words",
     [
         (["--policies", "homing,nosuch"], ["nosuch", "not registered"]),
+        (["--policies", "homing,no/such/dir"], ["no/such/dir", "neither a registered policy nor a directory"]),
         (["--policies", "unguided", "--grid", "huge"], ["huge", "paper"]),
         (["--policies", "unguided", "--wind", "storm"], ["storm", "titan"]),
         (["--policies", "unguided", "--backend", "slurm"], ["slurm", "ray"]),
     ],
 )
-def test_cli_rejects_bad_values(argv, words, tmp_path):
+def test_cli_rejects_bad_values(argv, words, tmp_path, evaluate_cli):
     with pytest.raises(SystemExit) as exc:
-        evaluate.main([*argv, "--out", str(tmp_path / "x")])
+        evaluate_cli.main([*argv, "--out", str(tmp_path / "x")])
     message = str(exc.value.code)
     for w in words:
         assert w in message
@@ -124,9 +64,9 @@ def test_cli_rejects_bad_values(argv, words, tmp_path):
 
 
 @pytest.mark.parametrize("flag, value", [("--seeds", "0"), ("--workers", "-1"), ("--seeds", "two")])
-def test_cli_rejects_bad_counts(flag, value, capsys):
+def test_cli_rejects_bad_counts(flag, value, capsys, evaluate_cli):
     with pytest.raises(SystemExit):
-        evaluate.main([flag, value])
+        evaluate_cli.main([flag, value])
     err = capsys.readouterr().err
     assert flag in err and value in err and ">= 1" in err
 
@@ -136,48 +76,13 @@ def test_config_validation():
         EvalConfig(seeds=0)
     with pytest.raises(ValueError, match="twice"):
         EvalConfig(policies=("homing", "homing"))
+    with pytest.raises(ValueError, match="not in policies"):
+        EvalConfig(policies=("homing",), agent_dirs={"mine": "/tmp"})
+    with pytest.raises(ValueError, match="contain one of"):
+        EvalConfig(policies=("a|b",))
 
 
 # -- end to end ------------------------------------------------------------------------------------
-
-
-@pytest.fixture(scope="module")
-def cli_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("eval") / "run"
-    cmd = [
-        sys.executable,
-        str(ROOT / "evaluate.py"),
-        "--policies",
-        "homing,unguided",
-        "--grid",
-        "paper",
-        "--wind",
-        "none",
-        "--seeds",
-        "1",
-        "--workers",
-        "2",
-        "--out",
-        str(out),
-        "--no-progress",
-    ]
-    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    return out
-
-
-def _tiny(out, **kw) -> EvalConfig:
-    return EvalConfig(
-        **{
-            "policies": ("homing", "unguided"),
-            "grid": "paper",
-            "wind": "none",
-            "seeds": 1,
-            "workers": 1,
-            "out": str(out),
-            **kw,
-        }
-    )
 
 
 def test_end_to_end_cli(cli_run):
@@ -193,44 +98,50 @@ def test_end_to_end_cli(cli_run):
     h, u = summary["policies"]["homing"], summary["policies"]["unguided"]
     assert h["overall"]["median"] < u["overall"]["median"]
     assert len(h["cells"]) == 13
+    # the console's numbers are the summary's
+    console = (cli_run / "console.txt").read_text()
+    assert console.startswith("26 episodes (26 completed, 0 failed)")
+    assert f"median miss {h['overall']['median']:7.2f} m" in console
+    assert "CEP50" not in (cli_run / "report.md").read_text()
 
 
-def test_report_only_rebuilds_everything(cli_run, tmp_path):
+def test_report_only_rebuilds_everything(cli_run, tmp_path, evaluate_cli):
     out = tmp_path / "copy"
     out.mkdir()
     for name in ("results.csv", "trajectories.npz", "config.json"):
         shutil.copy(cli_run / name, out / name)
-    evaluate.main(["--report-only", str(out)])
+    evaluate_cli.main(["--report-only", str(out)])
     for name in REPORT_FILES:
         assert (out / name).exists(), name
     assert json.loads((out / "summary.json").read_text()) == json.loads((cli_run / "summary.json").read_text())
 
 
-def test_workers_1_equals_workers_2_and_resume(cli_run, tmp_path):
-    out = tmp_path / "w1"
-    df1 = run_evaluation(_tiny(out), report=False)
+def test_workers_1_equals_workers_2_and_resume(cli_run, tiny_config):
+    config = tiny_config("w1")
+    df1 = run_evaluation(config, report=False)
     df2 = read_results(cli_run / "results.csv")
     cols = list(DETERMINISTIC_COLUMNS)
     pd.testing.assert_frame_equal(df1[cols], df2[cols])
 
     # resume: drop some rows, rerun, only those are flown again, results identical
-    full = pd.read_csv(out / "results.csv", dtype=str, keep_default_na=False)
+    path = f"{config.out}/results.csv"
+    full = pd.read_csv(path, dtype=str, keep_default_na=False)
     keep = full.drop(index=[0, 5, 20])
-    keep.to_csv(out / "results.csv", index=False)
+    keep.to_csv(path, index=False)
     rerun = []
-    df3 = run_evaluation(_tiny(out), progress=lambda e: rerun.append(e) if "policy" in e else None, report=False)
+    df3 = run_evaluation(config, progress=lambda e: rerun.append(e) if "policy" in e else None, report=False)
     assert sorted((e["policy"], e["r0_scale"], e["v0_scale"]) for e in rerun) == sorted(
         (r.policy, float(r.r0_scale), float(r.v0_scale)) for r in full.loc[[0, 5, 20]].itertuples()
     )
     pd.testing.assert_frame_equal(df3[cols], df1[cols])
 
     with pytest.raises(ValueError, match="different configuration"):
-        run_evaluation(_tiny(out, wind="constant"), report=False)
+        run_evaluation(tiny_config("w1", wind="constant"), report=False)
 
 
-def test_explicit_unknown_policy_refused_up_front(tmp_path):
+def test_explicit_unknown_policy_refused_up_front(tiny_config, tmp_path):
     with pytest.raises(ValueError, match="nosuch"):
-        run_evaluation(_tiny(tmp_path / "r", policies=("homing", "nosuch")))
+        run_evaluation(tiny_config("r", policies=("homing", "nosuch")))
     assert not (tmp_path / "r").exists()
 
 
@@ -238,7 +149,7 @@ class _Faulty:
     """Raises on step 30 of episodes started from r0_scale 0.8; NaN actions from v0_scale 0.8."""
 
     def __init__(self, env):
-        self.env, self.n, self.mode = env, 0, None
+        self.env, self.n = env, 0
 
     def reset(self):
         self.n = 0
@@ -258,36 +169,61 @@ def _register_faulty():
     agents.register_policy("faulty", lambda env, **kw: _Faulty(env))
 
 
-def test_failures_are_recorded_and_the_run_carries_on(tmp_path):
+def test_failures_are_recorded_and_every_count_agrees(tmp_path, capsys, evaluate_cli):
+    """Two planted failures: the rows, the console, summary.json and report.md all say 2 failed, 11 completed."""
     _register_faulty()
-    df = run_evaluation(_tiny(tmp_path / "f", policies=("faulty",)), worker_setup=_register_faulty)
+    out = tmp_path / "f"
+    argv = ["--policies", "faulty", "--wind", "none", "--seeds", "1", "--workers", "1", "--out", str(out)]
+    assert evaluate_cli.main([*argv, "--no-progress"]) == 0
+    df = read_results(out / "results.csv")
     assert len(df) == 13
     bad = df[df["failed"] == 1].set_index(["r0_scale", "v0_scale"])
     assert set(bad.index) == {(0.8, 1.0), (1.0, 0.8)}
     assert "planted failure" in bad.loc[(0.8, 1.0), "error"]
     assert "ValueError" in bad.loc[(1.0, 0.8), "error"] and "NaN" in bad.loc[(1.0, 0.8), "error"]
     assert (df.loc[df["failed"] == 0, "miss_distance"] > 0).all()
-    assert "Failed episodes (2)" in (tmp_path / "f" / "report.md").read_text()
+    console = capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    report = (out / "report.md").read_text()
+    assert "13 episodes (11 completed, 2 failed)" in console
+    assert (summary["n_episodes"], summary["n_completed"], summary["n_failed"]) == (13, 11, 2)
+    assert summary["policies"]["faulty"]["overall"]["n_failed"] == 2
+    assert "13 episodes: 11 completed, 2 failed." in report and "Failed episodes (2)" in report
+    assert "| faulty | 13 | 2 |" in report
 
 
-def test_expert_and_unguided(tmp_path):
+def test_expert_beats_unguided_on_the_nominal_cell():
+    """The fast stand-in of test_expert_and_unguided: one still-air episode from the nominal start."""
     if "expert" not in agents.available_policies():
-        pytest.skip("policy 'expert' is not registered yet (agents/expert.py is being built)")
-    df = run_evaluation(_tiny(tmp_path / "e", policies=("expert", "unguided"), workers=2))
+        pytest.skip("policy 'expert' is not registered")
+    runner = EpisodeRunner()
+    rows = {}
+    for policy in ("expert", "unguided"):
+        task = Task(policy, 1.0, 1.0, 0, episode_seed(0, 1.0, 1.0, 0), "none", 200.0, False)
+        rows[policy], _ = runner.run(task)
+    assert rows["expert"]["failed"] == 0, rows["expert"]["error"]
+    assert rows["expert"]["miss_distance"] < 2.0 < 100.0 < rows["unguided"]["miss_distance"]
+    assert np.isfinite(rows["expert"]["planner_time"]) and json.loads(rows["expert"]["policy_stats"])
+
+
+@pytest.mark.slow
+def test_expert_and_unguided(tiny_config):
+    config = tiny_config("e", policies=("expert", "unguided"), workers=2)
+    df = run_evaluation(config)
     assert len(df) == 26 and df["failed"].sum() == 0
     for name in ("report.md", "summary.json", "miss_box.png", "miss_cdf.png", "heatmap_expert.png"):
-        assert (tmp_path / "e" / name).exists(), name
+        assert (Path(config.out) / name).exists(), name
     # the issue's bar: the expert beats unguided flight on every cell of the paper grid in still air
     miss = df.pivot_table(index=["r0_scale", "v0_scale"], columns="policy", values="miss_distance")
     assert len(miss) == 13
     assert (miss["expert"] < miss["unguided"]).all(), miss
 
 
-def test_ray_backend_equals_local(tmp_path, cli_run):
+def test_ray_backend_equals_local(tiny_config, cli_run):
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
     try:
-        df = run_evaluation(_tiny(tmp_path / "ray", policies=("unguided",), backend="ray"), report=False)
+        df = run_evaluation(tiny_config("ray", policies=("unguided",), backend="ray"), report=False)
     finally:
         ray.shutdown()
     local = read_results(cli_run / "results.csv")

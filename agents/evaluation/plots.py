@@ -1,4 +1,5 @@
-"""Figures of an evaluation, drawn from saved results only (Agg backend, PNG)."""
+"""Figures of an evaluation, drawn from saved results only (Agg backend, PNG): the median-miss
+heatmap per policy, the miss box plot and CDF, and the trajectories of the recorded cells."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+
+from .results import trajectory_key
 
 logger = logging.getLogger(__name__)
 
@@ -81,8 +84,6 @@ def distribution(df: pd.DataFrame, policies: list[str], path_box: Path, path_cdf
 def trajectories_figure(
     trajectories: dict[str, np.ndarray], policies: list[str], r0: float, v0: float, seed: int, path: Path
 ) -> bool:
-    from .evaluation import trajectory_key
-
     found = [
         (p, trajectories[trajectory_key(p, r0, v0, seed)])
         for p in policies

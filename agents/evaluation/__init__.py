@@ -1,0 +1,96 @@
+"""Paired evaluation of landing policies over the paper's sensitivity grid.
+
+``run_evaluation(config)`` flies every policy in ``config.policies`` from every cell of the grid
+with ``config.seeds`` wind/start seeds, appending one row per episode to ``DIR/results.csv`` as it
+finishes (so an interrupted run resumes), and then calls ``build_report(DIR)``, which rebuilds
+``summary.json``, ``report.md`` and every plot from the saved ``results.csv`` and
+``trajectories.npz`` alone.
+
+Paired comparison: the episode seed of (cell, seed index) is derived from
+``(base_seed, r0_scale, v0_scale, seed index)`` only, so every policy flies the same start and the
+same wind realisation, whatever the worker count or backend.
+
+Modules, one job each (imports run down this list, never back up):
+
+============== ==================================================================================
+``config``     ``EvalConfig``, the grids, episode seeds and tasks, policies given as directories
+``results``    ``results.csv`` and ``trajectories.npz``: atomic rows, validated reading, repair
+``statistics`` miss statistics, ``scipy.stats.bootstrap`` CIs (BCa; paired on the differences)
+``plots``      the figures
+``report``     ``summary.json`` and ``report.md`` (``build_report``)
+``runner``     one episode, the process-pool and Ray backends, ``run_evaluation`` (resume)
+============== ==================================================================================
+"""
+
+from .config import (
+    BACKENDS,
+    DEFAULT_POLICIES,
+    GRIDS,
+    REFERENCE_POLICY,
+    RESULT_FIELDS,
+    SUCCESS_RADII,
+    WINDS,
+    EvalConfig,
+    Task,
+    agent_label,
+    episode_seed,
+    grid_cells,
+    make_tasks,
+    resolve_policies,
+    trajectory_cells,
+)
+from .report import build_report, render_markdown
+from .results import (
+    COLUMNS,
+    DETERMINISTIC_COLUMNS,
+    KEY,
+    ResultsWriter,
+    read_results,
+    repair_results,
+    scan_results,
+    sort_results,
+    trajectory_key,
+)
+from .runner import EpisodeRunner, check_policies, make_env, prepare_output, run_episode, run_evaluation
+from .statistics import bootstrap_ci, failed_mask, miss_statistics, paired_ci, paired_differences, summarize
+
+__all__ = [
+    "BACKENDS",
+    "COLUMNS",
+    "DEFAULT_POLICIES",
+    "DETERMINISTIC_COLUMNS",
+    "GRIDS",
+    "KEY",
+    "REFERENCE_POLICY",
+    "RESULT_FIELDS",
+    "SUCCESS_RADII",
+    "WINDS",
+    "EpisodeRunner",
+    "EvalConfig",
+    "ResultsWriter",
+    "Task",
+    "agent_label",
+    "bootstrap_ci",
+    "build_report",
+    "check_policies",
+    "episode_seed",
+    "failed_mask",
+    "grid_cells",
+    "make_env",
+    "make_tasks",
+    "miss_statistics",
+    "paired_ci",
+    "paired_differences",
+    "prepare_output",
+    "read_results",
+    "render_markdown",
+    "repair_results",
+    "resolve_policies",
+    "run_episode",
+    "run_evaluation",
+    "scan_results",
+    "sort_results",
+    "summarize",
+    "trajectory_cells",
+    "trajectory_key",
+]

@@ -1,0 +1,168 @@
+"""The report of an evaluation directory: ``summary.json``, ``report.md`` and the figures, rebuilt
+from the saved ``results.csv`` (and ``trajectories.npz``, ``config.json``) alone."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pandas as pd
+
+from . import plots
+from .config import REFERENCE_POLICY
+from .results import RESULTS_FILE, TRAJECTORIES_FILE, load_trajectories, read_results, sort_results
+from .statistics import cell_name, failed_mask, summarize
+
+
+def _json_clean(obj):
+    if isinstance(obj, dict):
+        return {k: _json_clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_clean(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def build_report(out_dir: str | Path) -> dict:
+    """Rebuild summary.json, report.md and every plot in ``out_dir`` from results.csv (and
+    trajectories.npz, config.json if present). Returns the summary."""
+    out = Path(out_dir)
+    csv_path = out / RESULTS_FILE
+    if not csv_path.exists():
+        raise ValueError(f"{csv_path} does not exist; allowed: a directory written by evaluate.py")
+    cfg = _read_config(out)
+    base_seed = cfg.get("base_seed")
+    df = sort_results(read_results(csv_path, None if base_seed is None else int(base_seed)), cfg.get("policies"))
+    n_samples = int(cfg.get("bootstrap_samples", 2000))
+    seed = int(cfg.get("bootstrap_seed", 0))
+    summary = summarize(df, n_samples, seed)
+    (out / "summary.json").write_text(json.dumps(_json_clean(summary), indent=2))
+    trajectories = load_trajectories(out / TRAJECTORIES_FILE)
+    figures = plots.make_all(df, trajectories, out)
+    (out / "report.md").write_text(render_markdown(df, summary, cfg, figures))
+    return summary
+
+
+def _fmt(x, digits: int = 2) -> str:
+    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}f}"
+
+
+def _ci(pair) -> str:
+    return f"[{_fmt(pair[0])}, {_fmt(pair[1])}]"
+
+
+def _read_config(out: Path) -> dict:
+    path = out / "config.json"
+    if not path.exists():
+        return {}
+    try:
+        return json.loads(path.read_text(encoding="utf-8")).get("config", {})
+    except (UnicodeDecodeError, json.JSONDecodeError, AttributeError) as exc:
+        raise ValueError(f"{path} is not the JSON that evaluate.py writes ({exc}); restore or delete it") from exc
+
+
+def _header(summary: dict, cfg: dict) -> list[str]:
+    lines = ["# Landing evaluation", ""]
+    if cfg:
+        lines += [
+            f"Grid `{cfg.get('grid')}`, wind `{cfg.get('wind')}`, {cfg.get('seeds')} seed(s) per cell, "
+            f"base seed {cfg.get('base_seed')}.",
+            "",
+        ]
+        if cfg.get("command"):
+            lines += [f"Command: `{cfg['command']}`", ""]
+    lines += [
+        f"{summary['n_episodes']} episodes: {summary['n_completed']} completed, {summary['n_failed']} failed.",
+        "",
+    ]
+    return lines
+
+
+def _overall_table(summary: dict) -> list[str]:
+    b = summary.get("bootstrap", {})
+    lines = [
+        f"Miss distance [m] over all cells (failed episodes excluded from the miss statistics, counted "
+        f"as misses in the success rates; 95 % {b.get('method', 'BCa')} bootstrap CIs, {b.get('samples')} resamples).",
+        "",
+        "| policy | n | failed | median [CI] | mean [CI] | p95 | worst | <=1 m | <=5 m | <=10 m "
+        "| touchdown speed [m/s] | effort [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for p, s in summary["policies"].items():
+        o = s["overall"]
+        lines.append(
+            f"| {p} | {o['n']} | {o['n_failed']} | {_fmt(o['median'])} {_ci(o['median_ci95'])} | "
+            f"{_fmt(o['mean'])} {_ci(o['mean_ci95'])} | {_fmt(o['p95'])} | {_fmt(o['worst'])} | "
+            f"{_fmt(o['success_1m'] * 100, 0)} % | {_fmt(o['success_5m'] * 100, 0)} % | "
+            f"{_fmt(o['success_10m'] * 100, 0)} % | {_fmt(o['mean_touchdown_speed'])} | "
+            f"{_fmt(o['mean_control_effort'])} |"
+        )
+    return lines
+
+
+def _paired_table(summary: dict) -> list[str]:
+    paired = summary.get("paired_vs_" + REFERENCE_POLICY)
+    lines: list[str] = []
+    if paired:
+        lines += [
+            "",
+            f"## Paired difference against `{REFERENCE_POLICY}` (miss minus expert's miss, same cell and seed) [m]",
+            "",
+            "| policy | pairs | mean [CI] | median [CI] |",
+            "|---|---|---|---|",
+        ]
+        for p, d in paired.items():
+            lines.append(
+                f"| {p} | {d['n_pairs']} | {_fmt(d['mean'])} {_ci(d['mean_ci95'])} | "
+                f"{_fmt(d['median'])} {_ci(d['median_ci95'])} |"
+            )
+    return lines
+
+
+def _cell_table(df: pd.DataFrame, summary: dict) -> list[str]:
+    policies = list(summary["policies"])
+    cells = sorted({(float(r), float(v)) for r, v in zip(df["r0_scale"], df["v0_scale"])})
+    lines = [
+        "",
+        "## Median miss per cell [m] (mean, worst in brackets)",
+        "",
+        "| r0_scale | v0_scale | " + " | ".join(policies) + " |",
+        "|---|---|" + "---|" * len(policies),
+    ]
+    for r0, v0 in cells:
+        vals = []
+        for p in policies:
+            c = summary["policies"][p]["cells"].get(cell_name(r0, v0))
+            vals.append("-" if c is None else f"{_fmt(c['median'])} ({_fmt(c['mean'])}, {_fmt(c['worst'])})")
+        lines.append(f"| {r0:g} | {v0:g} | " + " | ".join(vals) + " |")
+    return lines
+
+
+def _failure_table(df: pd.DataFrame) -> list[str]:
+    failed = df[failed_mask(df)]
+    lines: list[str] = []
+    if len(failed):
+        lines += [
+            "",
+            f"## Failed episodes ({len(failed)})",
+            "",
+            "| policy | r0_scale | v0_scale | seed | error |",
+            "|---|---|---|---|---|",
+        ]
+        for r in failed.head(50).itertuples():
+            err = str(r.error).replace("|", "/").replace("\n", " ")[:200]
+            lines.append(f"| {r.policy} | {r.r0_scale:g} | {r.v0_scale:g} | {r.seed} | {err} |")
+        if len(failed) > 50:
+            lines.append(f"| ... | | | | {len(failed) - 50} more in results.csv |")
+    return lines
+
+
+def render_markdown(df: pd.DataFrame, summary: dict, cfg: dict, figures: list[str]) -> str:
+    """report.md from the results table and its summary (pure)."""
+    lines = _header(summary, cfg) + _overall_table(summary) + _paired_table(summary)
+    lines += _cell_table(df, summary) + _failure_table(df)
+    if figures:
+        lines += ["", "## Figures", ""] + [f"![{Path(f).stem}]({f})" for f in figures]
+    return "\n".join(lines) + "\n"
