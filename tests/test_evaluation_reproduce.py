@@ -1,0 +1,55 @@
+"""Committed reports reproduce: episodes re-flown with today's code give their rows exactly.
+
+The committed reports under docs/results/ were flown on the paper's eq. 27 atmosphere (the default
+until the Huygens atmosphere of issue 15); ``AtmosphereParams.paper()`` is that model where it
+exists. When the reports are re-made on another model, change ``_report_atmosphere``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import pytest
+
+import agents
+from agents.evaluation import DETERMINISTIC_COLUMNS, Task, episode_seed, read_results, run_episode
+from titan_env import ENV_ID
+from titan_env.core.params import AtmosphereParams
+
+# (report folder, wind, policy, r0_scale, v0_scale, seed index)
+ROWS = [
+    ("titan_paper_grid", "titan", "homing", 1.0, 1.0, 0),
+    ("titan_paper_grid", "titan", "unguided", 0.8, 1.0, 1),
+    ("still_air_full_grid", "none", "homing", 1.2, 0.8, 0),
+]
+
+
+def _report_atmosphere() -> AtmosphereParams:
+    paper = getattr(AtmosphereParams, "paper", None)
+    return paper() if paper is not None else AtmosphereParams()
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return a == b
+
+
+@pytest.mark.parametrize("folder, wind, policy, r0, v0, seed", ROWS)
+def test_committed_row_is_reproduced_exactly(root, folder, wind, policy, r0, v0, seed):
+    committed = read_results(root / "docs" / "results" / folder / "results.csv")
+    want = committed[
+        (committed["policy"] == policy)
+        & (committed["r0_scale"] == r0)
+        & (committed["v0_scale"] == v0)
+        & (committed["seed"] == seed)
+    ]
+    assert len(want) == 1
+    want = want.iloc[0]
+    env = gym.make(ENV_ID, wind=wind, max_time=200.0, atmosphere=_report_atmosphere())
+    task = Task(policy, r0, v0, seed, episode_seed(0, r0, v0, seed), wind, 200.0, False)
+    assert task.episode_seed == want["episode_seed"]
+    row, _ = run_episode(env, agents.load_policy(policy, env), task)
+    diff = {c: (row[c], want[c]) for c in DETERMINISTIC_COLUMNS if not _same(row[c], want[c])}
+    assert not diff, f"{folder} {policy} r0x{r0:g} v0x{v0:g} seed {seed}: (now, committed) {diff}"
