@@ -82,7 +82,7 @@ def _policies(arg: str | None) -> tuple[tuple[str, ...], dict[str, str]]:
 
 
 class _Progress:
-    """The console during a run: a tqdm bar; counts the episodes saved."""
+    """The console during a run: the rows dropped from results.csv, then a tqdm bar; counts the episodes saved."""
 
     def __init__(self, disable: bool) -> None:
         self.disable, self.bar, self.total, self.done = disable, None, 0, 0
@@ -91,6 +91,8 @@ class _Progress:
         from tqdm import tqdm
 
         if "total" in event:
+            for line in event.get("dropped", ()):
+                print(f"dropped {line}; that episode is flown again", file=sys.stderr)
             self.total, self.done = event["total"], event["done"]
             self.bar = tqdm(total=self.total, initial=self.done, unit="episode", disable=self.disable)
             return

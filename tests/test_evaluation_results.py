@@ -126,3 +126,14 @@ def test_a_wrong_header_is_refused(tmp_path):
 def test_an_episode_seed_of_another_base_seed_is_a_bad_row(run_copy):
     assert not scan_results(run_copy / "results.csv", base_seed=0).bad
     assert len(scan_results(run_copy / "results.csv", base_seed=1).bad) == 26
+
+
+def test_the_console_says_what_was_dropped(run_copy, done_run, evaluate_cli, capsys):
+    lines = _lines(run_copy)
+    (run_copy / "results.csv").write_bytes(b"\n".join(lines[:-2]) + b"\n" + lines[-2][:40])
+    argv = ["--policies", "homing,unguided", "--wind", "none", "--seeds", "1", "--workers", "1", "--no-progress"]
+    assert evaluate_cli.main([*argv, "--out", str(run_copy)]) == 0
+    captured = capsys.readouterr()
+    assert f"dropped {run_copy / 'results.csv'}, line 27: the last line has no line end" in captured.err
+    assert "26 episodes (26 completed, 0 failed)" in captured.out
+    _same_rows(read_results(run_copy / "results.csv"), done_run)

@@ -341,8 +341,6 @@ def _resume(csv_path, config: EvalConfig) -> tuple[set, list[str]]:
         return set(), []
     scan = scan_results(csv_path, config.base_seed)
     dropped = [describe_bad(csv_path, b) for b in repair_results(csv_path, scan)]
-    for d in dropped:
-        logger.warning("dropped %s; that episode is flown again", d)
     return {(r["policy"], r["r0_scale"], r["v0_scale"], r["seed"]) for r in scan.rows}, dropped
 
 
@@ -369,9 +367,10 @@ def run_evaluation(
     """Run (or resume) the evaluation; returns all rows of results.csv, sorted.
 
     progress: called once first with ``{"total": n, "done": k, "dropped": [text, ...]}`` (the bad
-    lines of an existing results.csv that were dropped to be flown again), then with each finished
-    row; worker_setup: a picklable callable run once in each worker process before it builds its
-    policies (e.g. to register a test policy); report: also call ``build_report``.
+    lines of an existing results.csv that were dropped to be flown again; without ``progress`` they
+    are logged as warnings), then with each finished row; worker_setup: a picklable callable run
+    once in each worker process before it builds its policies (e.g. to register a test policy);
+    report: also call ``build_report``.
     Raises ValueError up front if a policy is not registered or does not load.
     """
     _check_up_front(config, worker_setup)
@@ -382,6 +381,9 @@ def run_evaluation(
     logger.info("%d episodes to run, %d already in %s", len(tasks), len(done), csv_path)
     if progress is not None:
         progress({"total": len(tasks) + len(done), "done": len(done), "dropped": dropped})
+    else:
+        for d in dropped:
+            logger.warning("dropped %s; that episode is flown again", d)
     trajectories = load_trajectories(traj_path)
     writer = ResultsWriter(csv_path)
     try:
