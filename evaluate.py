@@ -181,4 +181,8 @@ def _run(config: EvalConfig, args) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except KeyboardInterrupt:  # before the run started (loading policies): nothing to resume
+        print("interrupted before any episode ran", file=sys.stderr)
+        sys.exit(130)
