@@ -53,3 +53,26 @@ def test_committed_row_is_reproduced_exactly(root, folder, wind, policy, r0, v0,
     row, _ = run_episode(env, agents.load_policy(policy, env), task)
     diff = {c: (row[c], want[c]) for c in DETERMINISTIC_COLUMNS if not _same(row[c], want[c])}
     assert not diff, f"{folder} {policy} r0x{r0:g} v0x{v0:g} seed {seed}: (now, committed) {diff}"
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="the expert carries state from one episode to the next (in the planner, beyond the policy "
+    "object): the same task gives another row after other episodes, so pool workers' rows depend on "
+    "the scheduling; remove this mark when it is fixed",
+)
+def test_an_expert_row_does_not_depend_on_the_episodes_flown_before():
+    if "expert" not in agents.available_policies():
+        pytest.skip("policy 'expert' is not registered")
+    from agents.evaluation import EpisodeRunner
+
+    def task(r0, v0):
+        return Task("expert", r0, v0, 0, episode_seed(0, r0, v0, 0), "titan", 200.0, False)
+
+    runner = EpisodeRunner()
+    first, _ = runner.run(task(1.0, 0.9))
+    runner.run(task(1.0, 0.95))
+    again, _ = runner.run(task(1.0, 0.9))
+    diff = {c: (first[c], again[c]) for c in DETERMINISTIC_COLUMNS if not _same(first[c], again[c])}
+    assert not diff, diff
