@@ -50,7 +50,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument(
         "--policies",
-        help="comma-separated policy names or trained-agent directories "
+        help="comma-separated registered policy names or trained-agent directories (a train.py run directory, "
+        "its best/, or models/<name>/; labelled by the directory's name, <run>/best for a best/) "
         f"(default: those of {','.join(DEFAULT_POLICIES)} that are available)",
     )
     p.add_argument("--grid", default="paper", help=f"one of {', '.join(GRIDS)} (default: paper)")
