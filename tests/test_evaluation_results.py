@@ -137,3 +137,14 @@ def test_the_console_says_what_was_dropped(run_copy, done_run, evaluate_cli, cap
     assert f"dropped {run_copy / 'results.csv'}, line 27: the last line has no line end" in captured.err
     assert "26 episodes (26 completed, 0 failed)" in captured.out
     _same_rows(read_results(run_copy / "results.csv"), done_run)
+
+
+@pytest.mark.parametrize("name", ["config.json", "trajectories.npz"])
+def test_a_corrupt_side_file_is_named(run_copy, evaluate_cli, name):
+    (run_copy / name).write_bytes(b"\xff garbage")
+    with pytest.raises(SystemExit) as exc:
+        evaluate_cli.main(["--report-only", str(run_copy)])
+    assert str(exc.value.code).startswith(f"error: {run_copy / name}")
+    if name == "config.json":
+        with pytest.raises(ValueError, match="config.json is not the JSON that evaluate.py writes"):
+            run_evaluation(EvalConfig(**CONFIG, out=str(run_copy)), report=False)

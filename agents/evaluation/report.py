@@ -58,9 +58,12 @@ def _read_config(out: Path) -> dict:
     if not path.exists():
         return {}
     try:
-        return json.loads(path.read_text(encoding="utf-8")).get("config", {})
+        cfg = json.loads(path.read_text(encoding="utf-8")).get("config", {})
     except (UnicodeDecodeError, json.JSONDecodeError, AttributeError) as exc:
         raise ValueError(f"{path} is not the JSON that evaluate.py writes ({exc}); restore or delete it") from exc
+    if not isinstance(cfg, dict):
+        raise ValueError(f"{path}: 'config' is a {type(cfg).__name__}; restore or delete the file")
+    return cfg
 
 
 def _header(summary: dict, cfg: dict) -> list[str]:

@@ -312,10 +312,17 @@ def sort_results(df: pd.DataFrame, policy_order: Sequence[str] | None = None) ->
 
 
 def load_trajectories(path: Path) -> dict[str, np.ndarray]:
+    """The trajectories saved in ``path`` (empty if there is none); ValueError if it is unreadable."""
     if not path.exists():
         return {}
-    with np.load(path) as data:
-        return {k: data[k] for k in data.files}
+    try:
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files}
+    except Exception as exc:  # zipfile, pickle and format errors alike: the file is unusable
+        raise ValueError(
+            f"{path} cannot be read as the trajectories of an evaluation ({type(exc).__name__}: {exc}); delete it "
+            "(the report then lacks the trajectory plots of the rows already flown)"
+        ) from exc
 
 
 def save_trajectories(path: Path, trajectories: dict[str, np.ndarray]) -> None:

@@ -309,6 +309,18 @@ def _execute(tasks: list[Task], config: EvalConfig, worker_setup):
 # -- the run ---------------------------------------------------------------------------------------
 
 
+def _read_json(path) -> dict:
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(
+            f"{path} is not the JSON that evaluate.py writes ({exc}); restore it or use another --out"
+        ) from exc
+    if not isinstance(record, dict):
+        raise ValueError(f"{path} holds a {type(record).__name__}; expected the JSON object that evaluate.py writes")
+    return record
+
+
 def prepare_output(config: EvalConfig):
     """Create DIR and write config.json, or check that an existing DIR was made with the same
     result-affecting settings (``RESULT_FIELDS``)."""
@@ -318,7 +330,7 @@ def prepare_output(config: EvalConfig):
     out.mkdir(parents=True, exist_ok=True)
     path = out / "config.json"
     if path.exists():
-        old_fields = json.loads(path.read_text()).get("result_fields", {})
+        old_fields = _read_json(path).get("result_fields", {})
         new_fields = config.result_fields()
         keys = list(dict.fromkeys([*new_fields, *old_fields]))
         diff = {k: (old_fields.get(k), new_fields.get(k)) for k in keys if old_fields.get(k) != new_fields.get(k)}
