@@ -31,6 +31,7 @@ from agents.evaluation import (
     resolve_policies,
     run_evaluation,
 )
+from titan_env.core.warmup import ensure_compiled
 
 
 def _positive_int(name: str):
@@ -157,6 +158,8 @@ def main(argv=None) -> int:
 
 
 def _run(config: EvalConfig, args) -> int:
+    # the numba kernels load (or compile, announced) before the progress bar, so its ETA is true
+    ensure_compiled(announce=lambda message: print(message, file=sys.stderr, flush=True))
     progress = _Progress(args.no_progress)
     old_term = signal.signal(signal.SIGTERM, _interrupt)  # SIGTERM ends the run as Ctrl-C does
     try:

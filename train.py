@@ -26,6 +26,7 @@ from agents.training import (
     parse_assignments,
     train,
 )
+from titan_env.core.warmup import ensure_compiled
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -134,6 +135,8 @@ def main(argv=None) -> int:
     logging.getLogger("guidance").setLevel(logging.WARNING)  # one line per SCvx plan is noise here
     try:
         config = parse_args(argv)
+        # the numba kernels load (or compile, announced) before training's progress output
+        ensure_compiled(announce=lambda message: print(message, file=sys.stderr, flush=True))
         run_dir = train(config)
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
