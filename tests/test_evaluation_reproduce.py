@@ -30,6 +30,12 @@ def _report_atmosphere() -> AtmosphereParams:
     return paper() if paper is not None else AtmosphereParams()
 
 
+# The homing law of those reports planned on hand-set figures (now derived from the model, issue 15).
+REPORT_POLICY_KWARGS = {
+    "homing": {"glide_ratio_trim": 1.29, "glide_ratio_brakes": 1.11, "glide_ratio_turn": 1.10, "turn_radius": 28.0}
+}
+
+
 def _same(a, b) -> bool:
     if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
         return True
@@ -50,7 +56,7 @@ def test_committed_row_is_reproduced_exactly(root, folder, wind, policy, r0, v0,
     env = gym.make(ENV_ID, wind=wind, max_time=200.0, atmosphere=_report_atmosphere())
     task = Task(policy, r0, v0, seed, episode_seed(0, r0, v0, seed), wind, 200.0, False)
     assert task.episode_seed == want["episode_seed"]
-    row, _ = run_episode(env, agents.load_policy(policy, env), task)
+    row, _ = run_episode(env, agents.load_policy(policy, env, **REPORT_POLICY_KWARGS.get(policy, {})), task)
     diff = {c: (row[c], want[c]) for c in DETERMINISTIC_COLUMNS if not _same(row[c], want[c])}
     assert not diff, f"{folder} {policy} r0x{r0:g} v0x{v0:g} seed {seed}: (now, committed) {diff}"
 
