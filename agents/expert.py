@@ -23,10 +23,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from guidance.parafoil import ParafoilGuidanceSettings, ParafoilPlanner, Plan
+from agents.homing import HomingPolicy
+from guidance.parafoil import ParafoilGuidanceSettings, Plan
+from guidance.planner import ParafoilPlanner, PlanOptions
 from guidance.scvx import TRUST_REGIONS, SCvxSettings
 from titan_env.core.dynamics import Model, wind_sensitivity
-from titan_env.core.frames import enu_to_ned
+from titan_env.core.frames import enu_to_ned, ned_to_enu
 from titan_env.core.layout import obs_to_state
 from titan_env.core.validation import check_range
 
@@ -124,7 +126,19 @@ class _Episode:
         self.x = None
         self.u = None
         self.wind: WindEstimator | None = None
-        self.stats = {"plans": 0, "plan_failures": 0, "planner_time": 0.0, "planner_time_max_s": 0.0}
+        self.homing: HomingPolicy | None = None
+        self.homing_steps = 0
+        self.stats = {
+            "plans": 0,
+            "plan_failures": 0,
+            "planner_time": 0.0,
+            "planner_time_max_s": 0.0,
+            "target_reachable": True,
+            "min_landing_error_plans": 0,
+            "fell_back_to_min_landing_error": False,
+            "fallback_law_steps": 0,
+            "fallback_law_used": False,
+        }
 
 
 class SCvxExpert:
@@ -133,7 +147,12 @@ class SCvxExpert:
     ``env``: a TitanParafoil env (wrapped or not), read for the model parameters and the control
     step. ``predict`` takes one observation (15,) or a batch (k, 15) (one independent episode per
     row); a new episode starts when ``episode_start`` is true for it or after ``reset()``.
-    ``last_episode_stats`` holds planner counts and times of the latest episode (row 0).
+    ``last_episode_stats`` holds planner counts and times of the latest episode (row 0):
+    ``plans``, ``plan_failures`` (solves not flown), ``planner_time`` and ``planner_time_max_s``
+    [s]; ``target_reachable`` (False once a plan of the episode found the target out of reach),
+    ``min_landing_error_plans`` and ``fell_back_to_min_landing_error`` (plans flown to the best
+    reachable point, ``guidance.planner``); ``fallback_law_steps`` and ``fallback_law_used``
+    (control steps flown by the homing law, ``agents.homing``, because no usable plan existed).
     Keyword ``overrides`` replace fields of ``settings`` (``ExpertSettings``), so that
     ``load_policy("expert", env, replan_interval=None)`` plans once per episode.
     """
@@ -209,41 +228,39 @@ class SCvxExpert:
     def _plan(self, ep: _Episode, x: np.ndarray, warm: bool) -> None:
         planner = self._get_planner()
         t0 = time.perf_counter()
+        # a cold plan is tightened as its first re-plan will be (ramp from the re-plan time), so
+        # that re-plan starts inside its own brake range; plan-once flights stay untightened
+        opts = PlanOptions(
+            max_iterations=self.settings.replan_iterations if warm else None,
+            first_replan=None if warm else self.settings.replan_interval,
+        )
         try:
-            # a cold plan is tightened as its first re-plan will be (ramp from the re-plan time), so
-            # that re-plan starts inside its own brake range; plan-once flights stay untightened
-            plan = planner.plan(
-                x,
-                ep.wind.w,
-                warm=ep.plan if warm else None,
-                elapsed=ep.t - ep.plan_t0,
-                max_iterations=self.settings.replan_iterations if warm else None,
-                first_replan=None if warm else self.settings.replan_interval,
-            )
-            rec = plan.result.iterations[-1] if plan.result.iterations else None
-            ok = (
-                plan.result.status.value != "failed"
-                and np.all(np.isfinite(plan.U))
-                and rec is not None
-                and rec.virtual_control_norm < 1e-6
-            )
+            plan = planner.plan(x, ep.wind.w, warm=ep.plan if warm else None, elapsed=ep.t - ep.plan_t0, options=opts)
+            ok = plan.usable
         except Exception as exc:  # a failed plan must not crash the flight
-            logger.warning("SCvx expert: planning at t = %.1f s raised %r; keeping the last plan", ep.t, exc)
+            logger.warning("SCvx expert: planning at t = %.1f s raised %r", ep.t, exc)
             plan, ok = None, False
         dt = time.perf_counter() - t0
         ep.stats["plans"] += 1
         ep.stats["planner_time"] += dt
         ep.stats["planner_time_max_s"] = max(ep.stats["planner_time_max_s"], dt)
         if not ok:
-            ep.next_replan = ep.t + self._interval(ep.plan.t_f - (ep.t - ep.plan_t0) if ep.plan else math.inf)
             ep.stats["plan_failures"] += 1
-            if plan is not None:
-                logger.warning(
-                    "SCvx expert: plan at t = %.1f s failed (%s); keeping the last plan", ep.t, plan.result.message
-                )
+            if ep.plan is not None:
+                ep.next_replan = ep.t + self._interval(ep.plan.t_f - (ep.t - ep.plan_t0))
+            else:  # flying the homing law: try a cold plan again after one re-plan interval
+                ep.next_replan = ep.t + (self.settings.replan_interval or 3.0)
+            why = plan.result.message if plan is not None else "it raised"
             if ep.plan is None:
-                raise RuntimeError(f"SCvx expert: the first plan failed at t = {ep.t:.1f} s")
+                logger.warning("SCvx expert: no usable plan at t = %.1f s (%s); the homing law flies", ep.t, why)
+            else:
+                logger.warning("SCvx expert: plan at t = %.1f s failed (%s); keeping the last plan", ep.t, why)
             return
+        if not plan.reachable:
+            ep.stats["target_reachable"] = False
+        if plan.fallback == "min_landing_error":
+            ep.stats["min_landing_error_plans"] += 1
+            ep.stats["fell_back_to_min_landing_error"] = True
         ep.plan, ep.plan_t0, ep.next_replan = plan, ep.t, ep.t + self._interval(plan.t_f)
         ep.gains = self._lqr_gains(plan) if self.settings.lqr else None
 
@@ -263,7 +280,8 @@ class SCvxExpert:
             plan.t_f,
             hold="foh",
             free_final_time=False,
-            substeps=self._planner.solver.settings.rk4_substeps,
+            substeps=plan.substeps,
+            spec=plan.spec,
         )
         Q = np.diag([1.0 / 25] * 3 + [1.0] * 3 + [0.0] * 4 + [1.0] * 3 + [0.0] * 2)
         R = np.eye(2) * 4.0
@@ -297,9 +315,13 @@ class SCvxExpert:
         else:
             self._estimate_wind(ep, x, base, dt, nsub, first=False)
             ep.t += dt
-            since = ep.t - ep.plan_t0
-            if ep.t >= ep.next_replan - 1e-9 and ep.plan.t_f - since > s.min_time_to_go:
-                self._plan(ep, x, warm=True)
+            if ep.t >= ep.next_replan - 1e-9:
+                if ep.plan is None:
+                    self._plan(ep, x, warm=False)
+                elif ep.plan.t_f - (ep.t - ep.plan_t0) > s.min_time_to_go:
+                    self._plan(ep, x, warm=True)
+        if ep.plan is None:
+            return self._homing_action(i, ep, obs, new)
         plan = ep.plan
         tp = ep.t - ep.plan_t0
         u = plan.control(tp + 0.5 * dt)
@@ -310,6 +332,19 @@ class SCvxExpert:
         u = np.clip(u, 0.0, 1.0)
         ep.x, ep.u = x, u
         return (2.0 * u - 1.0).astype(np.float32)
+
+    def _homing_action(self, i: int, ep: _Episode, obs: np.ndarray, new: bool) -> np.ndarray:
+        """The documented fallback law: the homing law (``agents.homing``) flies while no usable
+        plan exists; counted in ``last_episode_stats``."""
+        if ep.homing is None:
+            ep.homing = HomingPolicy(self.env)
+        a, _ = ep.homing.predict(obs[None, :15], episode_start=np.array([ep.homing_steps == 0]))
+        a = np.asarray(a, dtype=np.float32).reshape(-1, 2)[0]
+        ep.homing_steps += 1
+        ep.stats["fallback_law_steps"] = ep.homing_steps
+        ep.stats["fallback_law_used"] = True
+        ep.x, ep.u = obs_to_state(obs), (a.astype(np.float64) + 1.0) / 2.0
+        return a
 
 
 class TrueWindExpert(SCvxExpert):
@@ -337,5 +372,14 @@ class TrueWindExpert(SCvxExpert):
         super().__init__(env, *args, **kwargs)
 
     def _estimate_wind(self, ep: _Episode, x: np.ndarray, base, dt: float, nsub: int, first: bool) -> None:
-        w = base._cur_wind  # the simulator's wind at the current state, ENU
-        ep.wind.w = enu_to_ned(w)  # NED, as the filter's estimate
+        ep.wind.w = enu_to_ned(current_wind_enu(base))  # NED, as the filter's estimate
+
+
+def current_wind_enu(env) -> np.ndarray:
+    """The simulator's wind (3,) [m/s], ENU, at its current time and position, read through the
+    env's documented accessors (``wind_model``, ``time``, ``state``): the value the env applies
+    over the coming step. Calling the model at the env's own last call time and position returns
+    that value without advancing a random model (``TitanWind`` advances its gusts only when t
+    grows)."""
+    base = env.unwrapped if hasattr(env, "unwrapped") else env
+    return np.asarray(base.wind_model.velocity(base.time, ned_to_enu(base.state[0:3])), dtype=float)

@@ -19,8 +19,9 @@ import time
 import numpy as np
 
 from agents.evaluation import make_env
-from agents.expert import ExpertSettings, obs_to_state
-from guidance.parafoil import ParafoilPlanner
+from agents.expert import ExpertSettings
+from guidance.planner import ParafoilPlanner, PlanOptions
+from titan_env.core.layout import obs_to_state
 from titan_env.scenarios import full_grid
 
 
@@ -31,7 +32,7 @@ def run(first_replan: float | None) -> str:
     for r0, v0 in full_grid():
         obs, _ = env.reset(seed=0, options=dict(r0_scale=r0, v0_scale=v0))
         t0 = time.perf_counter()
-        plan = planner.plan(obs_to_state(obs), np.zeros(3), first_replan=first_replan)
+        plan = planner.plan(obs_to_state(obs), np.zeros(3), options=PlanOptions(first_replan=first_replan))
         rows.append((plan.result.converged, len(plan.result.iterations), time.perf_counter() - t0))
     conv, its, walls = zip(*rows)
     return (

@@ -63,7 +63,8 @@ def bench_parafoil(K: int, repeats: int) -> None:
     import numpy as np
 
     from agents.expert import ExpertSettings
-    from guidance.parafoil import ParafoilPlanner, propagate
+    from guidance.parafoil import propagate
+    from guidance.planner import ParafoilPlanner, PlanOptions
     from titan_env.core.dynamics import Model
     from titan_env.core.frames import quat_from_euler
 
@@ -77,21 +78,21 @@ def bench_parafoil(K: int, repeats: int) -> None:
     n_every = round(every / 0.1)  # the expert's 0.1 s steps
     planner = ParafoilPlanner(model)
     t0 = time.perf_counter()
-    plan = planner.plan(x0, wind, first_replan=every)
+    plan = planner.plan(x0, wind, options=PlanOptions(first_replan=every))
     first = time.perf_counter() - t0
     T, X = propagate(model, x0, plan, wind)
     x1, e1 = X[n_every], float(T[n_every])
     t0 = time.perf_counter()
-    plan1 = planner.plan(x1, wind, warm=plan, elapsed=e1, max_iterations=cap)
+    plan1 = planner.plan(x1, wind, warm=plan, elapsed=e1, options=PlanOptions(max_iterations=cap))
     first_replan = time.perf_counter() - t0  # compiles the re-plan's (adaptive trust-region) problem
     T1, X1 = propagate(model, x1, plan1, wind)
     x2, e2 = X1[n_every], float(T1[n_every])
     rows = {"full plan": [], "first re-plan": [], "later re-plan": []}
     for _ in range(repeats):
         for name, args, kw in (
-            ("full plan", (x0, wind), dict(first_replan=every)),
-            ("first re-plan", (x1, wind), dict(warm=plan, elapsed=e1, max_iterations=cap)),
-            ("later re-plan", (x2, wind), dict(warm=plan1, elapsed=e2, max_iterations=cap)),
+            ("full plan", (x0, wind), dict(options=PlanOptions(first_replan=every))),
+            ("first re-plan", (x1, wind), dict(warm=plan, elapsed=e1, options=PlanOptions(max_iterations=cap))),
+            ("later re-plan", (x2, wind), dict(warm=plan1, elapsed=e2, options=PlanOptions(max_iterations=cap))),
         ):
             t0 = time.perf_counter()
             p = planner.plan(*args, **kw)

@@ -5,50 +5,53 @@ brake deflections; ``titan_env.core.dynamics``) and the controls are the two bra
 the plan is flown by the same equations that were linearised: ``ParafoilProblem.dynamics`` *is*
 ``titan_env.core.dynamics.derivative`` (batch form) and its Jacobians are that function's complex-
 step derivatives. The final time is free (time dilation): touchdown is the node where the altitude
-reaches 0. See docs/guidance.md, "Parafoil guidance", for the formulation and its deviations.
+reaches 0. See docs/guidance.md, "Parafoil guidance", for the formulation and its deviations. The
+planner (first plans, re-plans, the minimum-landing-error fallback) is ``guidance.planner``.
 
-Convex subproblem (physical units, NED; K nodes, k = 0..K-1):
+Convex subproblem (physical units, NED; K nodes, k = 0..K-1; p the aim point, the target unless
+the planner flies to the best reachable point):
 
-    min  w_miss ||r_xy,K-1||_2 + w_u dt_nom sum_k (ds_k^2 + da_k^2) + w_d dt_nom sum_k ||r_xy,k||^2
+    min  w_miss ||r_xy,K-1 - p||_2 + w_u dt_nom sum_k (ds_k^2 + da_k^2) + w_d dt_nom sum_k ||r_xy,k - p||^2
          + w_head (|n_perp . v_xy,K-1| + max(0, n_wind . v_xy,K-1))
+         + w_gs sum_k max(0, tan(gamma_gs) (||r_xy,k - p|| - r_apex) - h_k)  (glide slope, eq. 34)
     s.t. x_0 = x(now),  h_K-1 = 0                                   (touchdown at the last node)
-         + w_gs sum_k max(0, tan(gamma_gs) (||r_xy,k|| - r_apex) - h_k)  (glide slope, eq. 34)
          ||(q1, q2)_k|| <= sin(theta_max / 2)                        (tilt, eq. 36, body z vs down)
          ||omega_k|| <= omega_max                                    (eq. 38)
          alpha(x_ref,k) + grad alpha . (x_k - x_ref,k) <= alpha_max  (eq. 37, linearised)
          0 <= u_k <= 1,  |u_k+1 - u_k| <= rate_max sigma / (K - 1)   (brake range and rate)
          sigma_min <= sigma <= sigma_max
+
+The minimum-landing-error variant (``SolveSpec.landing = "min_error"``, Blackmore, Acikmese &
+Scharf 2010) keeps the constraints and minimises w_miss ||r_xy,K-1|| + the effort term only.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import cvxpy as cp
-import numba as nb
 import numpy as np
 
 from titan_env.core.dynamics import (
     Model,
-    aero_loads,
-    derivative,
     derivative_batch,
     integrate,
-    jacobians,
     jacobians_batch,
     simulate,
 )
 from titan_env.core.validation import check_range
 
 from .discretize import Discretization, discretize
-from .scvx import TRUST_REGIONS, Scaling, SCvxResult, SCvxSettings, SCvxSolver
+from .parafoil_kernels import alpha_and_gradient, discretize_foh
+from .scvx import Scaling, SCvxResult, SolveStatus
 
 logger = logging.getLogger(__name__)
+
+LANDINGS = ("target", "min_error")
 
 
 @dataclass(frozen=True)
@@ -95,6 +98,7 @@ class ParafoilGuidanceSettings:
     sigma_max: float = 400.0
     brake_margin: float = 0.1
     brake_margin_ramp: float = 10.0
+    reach_tolerance: float = 1.0
 
     def __post_init__(self) -> None:
         check_range(self, "glide_slope", 0.0, math.pi / 2, hi_open=True)
@@ -111,108 +115,41 @@ class ParafoilGuidanceSettings:
         check_range(self, "sigma_max", self.sigma_min, 1e5)
         check_range(self, "brake_margin", 0.0, 0.5, hi_open=True)
         check_range(self, "brake_margin_ramp", 0.0, 1e4, lo_open=True)
+        check_range(self, "reach_tolerance", 0.0, 1e4, lo_open=True)
 
 
-@nb.njit(cache=True)
-def _alpha_and_gradient(X, w, p):
-    """Canopy angle of attack (K,) and its gradient w.r.t. the state (K, 15), complex step."""
-    K, n = X.shape
-    a = np.empty(K)
-    g = np.empty((K, n))
-    for k in range(K):
-        _, _, al, _, _ = aero_loads(X[k], w, p)
-        a[k] = al
-        xc = X[k].astype(np.complex128)
-        for j in range(n):
-            xc[j] += 1e-30j
-            _, _, ac, _, _ = aero_loads(xc, w, p)
-            g[k, j] = ac.imag / 1e-30
-            xc[j] = X[k, j]
-    return a, g
+@dataclass(frozen=True, eq=False)
+class SolveSpec:
+    """Everything one solve of :class:`ParafoilProblem` assumes, as one immutable value (the
+    planner builds a new one per solve instead of mutating the problem).
 
-
-@nb.njit(cache=True)
-def _discretize_foh(X, U, sigma, w, p, substeps, free_final_time, jacobian_hold):
-    """FOH discretization of dx/dtau = sigma f(x, u) on K uniform nodes, compiled.
-
-    The state is propagated with full RK4 (``x_prop`` is the nonlinear flow, to RK4 accuracy). The
-    variational equations for Phi, Bm, Bp and S use RK4 with the Jacobians frozen at a substep's
-    midpoint stage, refreshed after ``jacobian_hold`` seconds of substeps: one complex-step
-    Jacobian per that many substeps instead of four per substep. ``substeps`` (K-1,) gives each
-    interval its own number of RK4 substeps. That approximates only the linearisation,
-    which steers the SCvx iterations; the defects, and hence the dynamic feasibility of a
-    converged plan, come from the exact propagation.
+    x0 (15,): the current state; wind_N (3,): the wind estimate the plan assumes, NED [m/s].
+    tightened: whether the brake range is tightened by ``settings.brake_margin``; tighten_from:
+        plan time [s] at which the tightening ramp starts (see ``ParafoilGuidanceSettings``).
+    interval_substeps (K-1,): RK4 substeps of each interval; None: the engine's single count.
+    target_N (2,): the aim point (north, east) [m], the target (origin) unless the planner flies
+        to the best reachable point; landing: "target" (the full cost) or "min_error" (the
+        minimum-landing-error problem: the miss and the effort only).
     """
-    K, n = X.shape
-    m = U.shape[1]
-    A_out = np.empty((K - 1, n, n))
-    Bm_out = np.zeros((K - 1, n, m))
-    Bp_out = np.zeros((K - 1, n, m))
-    S_out = np.zeros((K - 1, n))
-    x_prop = np.empty((K - 1, n))
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    xt = np.empty(n)
-    for k in range(K - 1):
-        x = X[k].copy()
-        Phi = np.eye(n)
-        Bm = np.zeros((n, m))
-        Bp = np.zeros((n, m))
-        S = np.zeros(n)
-        ns = substeps[k]
-        h = 1.0 / ((K - 1) * ns)
-        sh = sigma * h
-        jacobian_every = max(1, int(jacobian_hold / sh)) if sh > 0.0 else 1
-        for i in range(ns):
-            l0, lh, l1 = i / ns, (i + 0.5) / ns, (i + 1.0) / ns
-            u0 = (1.0 - l0) * U[k] + l0 * U[k + 1]
-            uh = (1.0 - lh) * U[k] + lh * U[k + 1]
-            u1 = (1.0 - l1) * U[k] + l1 * U[k + 1]
-            derivative(x, u0, w, p, k1)
-            for j in range(n):
-                xt[j] = x[j] + 0.5 * sh * k1[j]
-            derivative(xt, uh, w, p, k2)
-            for j in range(n):
-                xt[j] = x[j] + 0.5 * sh * k2[j]
-            if i % jacobian_every == 0:
-                A, B = jacobians(xt, uh, w, p)  # the midpoint stage
-            derivative(xt, uh, w, p, k3)
-            for j in range(n):
-                xt[j] = x[j] + sh * k3[j]
-            derivative(xt, u1, w, p, k4)
-            # variational equations, Y' = sigma (A Y + G(tau)), RK4 with A frozen
-            M = sigma * A
-            Bs = sigma * B
-            P1 = M @ Phi
-            P2 = M @ (Phi + 0.5 * h * P1)
-            P3 = M @ (Phi + 0.5 * h * P2)
-            P4 = M @ (Phi + h * P3)
-            Phi = Phi + h / 6.0 * (P1 + 2.0 * P2 + 2.0 * P3 + P4)
-            for Y, c in ((Bm, 0), (Bp, 1)):
-                g0 = Bs * (l0 if c == 1 else 1.0 - l0)
-                gh = Bs * (lh if c == 1 else 1.0 - lh)
-                g1 = Bs * (l1 if c == 1 else 1.0 - l1)
-                Q1 = M @ Y + g0
-                Q2 = M @ (Y + 0.5 * h * Q1) + gh
-                Q3 = M @ (Y + 0.5 * h * Q2) + gh
-                Q4 = M @ (Y + h * Q3) + g1
-                Y += h / 6.0 * (Q1 + 2.0 * Q2 + 2.0 * Q3 + Q4)
-            if free_final_time:
-                s1 = M @ S + k1
-                s2 = M @ (S + 0.5 * h * s1) + k2
-                s3 = M @ (S + 0.5 * h * s2) + k3
-                s4 = M @ (S + h * s3) + k4
-                S = S + h / 6.0 * (s1 + 2.0 * s2 + 2.0 * s3 + s4)
-            for j in range(n):
-                x[j] = x[j] + sh / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-        x_prop[k] = x
-        A_out[k] = Phi
-        Bm_out[k] = Bm
-        Bp_out[k] = Bp
-        S_out[k] = S
-    return A_out, Bm_out, Bp_out, S_out, x_prop
+
+    x0: np.ndarray = field(default_factory=lambda: np.zeros(15))
+    wind_N: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    tightened: bool = False
+    tighten_from: float = 0.0
+    interval_substeps: np.ndarray | None = None
+    target_N: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    landing: str = "target"
+
+    def __post_init__(self) -> None:
+        for name, n in (("x0", 15), ("wind_N", 3), ("target_N", 2)):
+            v = np.array(getattr(self, name), dtype=float)
+            if v.shape != (n,) or not np.all(np.isfinite(v)):
+                raise ValueError(f"SolveSpec.{name} = {getattr(self, name)!r}; allowed: a finite ({n},) array")
+            v.setflags(write=False)
+            object.__setattr__(self, name, v)
+        if self.landing not in LANDINGS:
+            raise ValueError(f"SolveSpec.landing = {self.landing!r}; allowed: {LANDINGS}")
+        check_range(self, "tighten_from", 0.0, 1e5)
 
 
 def brakes_from(ds: float, da: float) -> np.ndarray:
@@ -230,37 +167,40 @@ def resample(T: np.ndarray, X: np.ndarray, t: np.ndarray) -> np.ndarray:
 class ParafoilProblem:
     """The SCvx problem of landing the simulated parafoil (see the module docstring).
 
-    ``x0`` (15,) and ``wind_N`` (3,) are the current state and the wind estimate the plan assumes
-    (NED); set them before each solve. They enter the cvxpy problem as parameters, so a re-plan
-    reuses the compiled problem.
+    ``spec`` (:class:`SolveSpec`) holds the current state, the wind estimate the plan assumes and
+    the per-solve options; the planner assigns a new value before each solve. They enter the cvxpy
+    problem as parameters, so a re-plan reuses the compiled problem (one build per ``landing``).
     """
 
     n_x = 15
     n_u = 2
     free_final_time = True
-    #: time [s] over which ``_discretize_foh`` holds one complex-step Jacobian (at least one
+    #: time [s] over which ``discretize_foh`` holds one complex-step Jacobian (at least one
     #: substep): the linearisation that steers SCvx and the expert's LQR, never the propagation
     jacobian_hold = 0.5
-    #: RK4 substeps of each interval (K-1,), set by the planner per solve; None: the engine's
-    #: single ``substeps`` for every interval
-    interval_substeps: np.ndarray | None = None
-    #: whether the brake range is tightened by ``settings.brake_margin`` (the planner sets it per solve)
-    tightened = False
-    #: plan time [s] at which the tightening ramp starts (0 for a re-plan; a cold plan that knows
-    #: when its first re-plan comes starts the ramp there, see ``ParafoilPlanner.plan``)
-    tighten_from = 0.0
 
     def __init__(
         self,
         model: Model,
-        x0: np.ndarray,
+        x0: np.ndarray | None = None,
         wind_N: np.ndarray | None = None,
         settings: ParafoilGuidanceSettings | None = None,
     ) -> None:
         self.model = model
         self.settings = settings or ParafoilGuidanceSettings()
-        self.x0 = np.asarray(x0, dtype=float).copy()
-        self.wind_N = np.zeros(3) if wind_N is None else np.asarray(wind_N, dtype=float).copy()
+        self.spec = SolveSpec(x0=np.zeros(15) if x0 is None else x0, wind_N=np.zeros(3) if wind_N is None else wind_N)
+
+    @property
+    def x0(self) -> np.ndarray:
+        return self.spec.x0
+
+    @property
+    def wind_N(self) -> np.ndarray:
+        return self.spec.wind_N
+
+    def formulation_key(self) -> str:
+        """The engine's parametric builds are kept per key: the two landings differ in their cost."""
+        return self.spec.landing
 
     # -- dynamics: the simulator's own --------------------------------------------------------
     def dynamics(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
@@ -269,8 +209,12 @@ class ParafoilProblem:
     def jacobians(self, X: np.ndarray, U: np.ndarray):
         return jacobians_batch(np.ascontiguousarray(X), np.ascontiguousarray(U), self.wind_N, self.model.p)
 
-    def discretize(self, X, U, sigma, *, hold="foh", free_final_time=True, substeps=8) -> Discretization:
-        """The engine's discretization hook: a compiled FOH scheme (``_discretize_foh``)."""
+    def discretize(
+        self, X, U, sigma, *, hold="foh", free_final_time=True, substeps=8, spec: SolveSpec | None = None
+    ) -> Discretization:
+        """The engine's discretization hook: a compiled FOH scheme (``discretize_foh``); ``spec``
+        (default the current one) gives the wind and the per-interval substeps."""
+        spec = self.spec if spec is None else spec
         if hold != "foh":
             return discretize(
                 self.dynamics,
@@ -285,11 +229,11 @@ class ParafoilProblem:
         X = np.ascontiguousarray(X, dtype=float)
         U = np.ascontiguousarray(U, dtype=float)
         n_int = X.shape[0] - 1
-        per = self.interval_substeps
+        per = spec.interval_substeps
         if per is None or len(per) != n_int:
             per = np.full(n_int, int(substeps), dtype=np.int64)
-        A, Bm, Bp, S, x_prop = _discretize_foh(
-            X, U, float(sigma), self.wind_N, self.model.p, per, bool(free_final_time), float(self.jacobian_hold)
+        A, Bm, Bp, S, x_prop = discretize_foh(
+            X, U, float(sigma), spec.wind_N, self.model.p, per, bool(free_final_time), float(self.jacobian_hold)
         )
         w = (
             x_prop
@@ -311,24 +255,28 @@ class ParafoilProblem:
             sigma_offset=0.0,
         )
 
-    # -- initial guess: the best constant-brake glide -------------------------------------------
-    def initial_guess(self, K: int) -> tuple[np.ndarray, np.ndarray, float]:
-        """Searches constant brake settings (ds, da) for the touchdown closest to the target, then
-        samples that flight at K nodes. Cheap (compiled rollouts at 0.5 s steps)."""
-        p, w = self.model.p, self.wind_N
-        best = None
-        m = self.settings.brake_margin * self.tightened  # the guess respects the tightened range
+    # -- initial guesses ------------------------------------------------------------------------
+    def _guess_substeps(self) -> int:
         # RK4 steps of at most 0.1 s with h |lambda| <= 2 at the start (RK4's real stability limit
         # is 2.785; the fastest body mode, roll subsidence, has |lambda| ~ 20 1/s at the paper's
         # fast start and ~ 9 1/s in the trim glide); a guess needs no more accuracy than that.
         A, _ = self.jacobians(self.x0[None, :], np.full((1, 2), 0.5))
         rho = float(np.max(np.abs(np.linalg.eigvals(A[0]))))
-        substeps = max(5, math.ceil(0.5 * rho / 2.0))
+        return max(5, math.ceil(0.5 * rho / 2.0))
+
+    def initial_guess(self, K: int) -> tuple[np.ndarray, np.ndarray, float]:
+        """The best constant-brake glide: searches constant brake settings (ds, da) for the
+        touchdown closest to the aim point, then samples that flight at K nodes. Cheap (compiled
+        rollouts at 0.5 s steps)."""
+        p, w = self.model.p, self.wind_N
+        best = None
+        m = self.settings.brake_margin * self.spec.tightened  # the guess respects the tightened range
+        substeps = self._guess_substeps()
         for ds in (0.0, 0.5, 1.0):
             for da in np.linspace(-1.0, 1.0, 13):
                 u = np.clip(brakes_from(ds, da), m, 1.0 - m)
                 T, X, touched = simulate(self.x0, u, w, p, 0.5, substeps, 1200)
-                miss = math.hypot(X[-1, 0], X[-1, 1]) if touched else math.inf
+                miss = math.hypot(*(X[-1, 0:2] - self.spec.target_N)) if touched else math.inf
                 if best is None or miss < best[0]:
                     best = (miss, u, T, X)
         miss, u, T, X = best
@@ -337,16 +285,45 @@ class ParafoilProblem:
         t = np.linspace(0.0, T[-1], K)
         return resample(T, X, t), np.tile(u, (K, 1)), float(T[-1])
 
-    def brake_margins(self, K: int, sigma: float) -> np.ndarray:
+    def homing_guess(self, K: int, gain: float = 1.0, dt: float = 0.5) -> tuple[np.ndarray, np.ndarray, float]:
+        """A turn-then-glide guess for far starts: brakes released, the asymmetric brake steering
+        the course towards the aim point (da = gain x bearing error, clipped), flown to touchdown
+        and sampled at K nodes. It reaches as far towards the aim point as an unbraked glide does,
+        where a constant-brake glide circles or flies away."""
+        p, w = self.model.p, self.wind_N
+        m = self.settings.brake_margin * self.spec.tightened
+        substeps = self._guess_substeps()
+        x = self.x0.copy()
+        T, X, Us = [0.0], [x.copy()], []
+        for _ in range(int(self.settings.sigma_max / dt)):
+            to_aim = self.spec.target_N - x[0:2]
+            course = math.atan2(x[4], x[3]) if math.hypot(x[3], x[4]) > 0.5 else 0.0
+            err = (math.atan2(to_aim[1], to_aim[0]) - course + math.pi) % (2 * math.pi) - math.pi
+            u = np.clip(brakes_from(0.0, float(np.clip(gain * err, -1.0, 1.0))), m, 1.0 - m)
+            x, el, touched, finite = integrate(x, u, w, p, dt, substeps)
+            if not finite:
+                raise RuntimeError(f"the homing guess from {self.x0[:3]} became non-finite")
+            T.append(T[-1] + el)
+            X.append(x.copy())
+            Us.append(u)
+            if touched:
+                break
+        T, X = np.array(T), np.array(X)
+        Ua = np.array(Us + [Us[-1]])
+        t = np.linspace(0.0, T[-1], K)
+        U = np.column_stack([np.interp(t, T, Ua[:, j]) for j in range(2)])
+        return resample(T, X, t), U, float(T[-1])
+
+    def brake_margins(self, K: int, sigma: float, spec: SolveSpec | None = None) -> np.ndarray:
         """Brake-range tightening (K, 2) at the K nodes of a plan lasting sigma [s] (see settings)."""
-        s = self.settings
+        s, spec = self.settings, self.spec if spec is None else spec
         t = np.linspace(0.0, float(sigma), K)
-        m = s.brake_margin * self.tightened * np.clip((t - self.tighten_from) / s.brake_margin_ramp, 0.0, 1.0)
+        m = s.brake_margin * spec.tightened * np.clip((t - spec.tighten_from) / s.brake_margin_ramp, 0.0, 1.0)
         return np.repeat(m[:, None], 2, axis=1)
 
     # -- convex pieces -----------------------------------------------------------------------------
     def reference_data(self, X: np.ndarray, U: np.ndarray, sigma: float) -> dict[str, np.ndarray]:
-        alpha, grad = _alpha_and_gradient(np.ascontiguousarray(X), self.wind_N, self.model.p)
+        alpha, grad = alpha_and_gradient(np.ascontiguousarray(X), self.wind_N, self.model.p)
         w = self.wind_N[:2]
         speed = float(np.hypot(*w))
         s = self.settings
@@ -358,14 +335,16 @@ class ParafoilProblem:
             cross, up = k * np.array([-n[1], n[0]]), k * n
         else:
             cross, up = np.zeros(2), np.zeros(2)
-        return {
+        data = {
             "x0": self.x0,
             "u_margin": self.brake_margins(X.shape[0], sigma),
             "alpha_grad": grad,
             "alpha_off": alpha - np.sum(grad * X, axis=1),
-            "cross_dir": cross,
-            "wind_dir": up,
+            "target": self.spec.target_N,
         }
+        if self.spec.landing == "target":
+            data.update(cross_dir=cross, wind_dir=up)
+        return data
 
     def cost_value(self, X, U, sigma, data: Mapping[str, Any]) -> float:
         """:meth:`cost` evaluated on numpy arrays (the engine's merit hook)."""
@@ -396,19 +375,22 @@ class ParafoilProblem:
         K = x.shape[0]
         ds = 0.5 * (u[:, 0] + u[:, 1])
         da = u[:, 1] - u[:, 0]
+        r_f = x[K - 1, 0:2] - data["target"]
+        effort = s.w_effort * s.nominal_dt * (cp.sum_squares(ds) + cp.sum_squares(da))
+        if self.spec.landing == "min_error":
+            return s.w_miss * cp.norm(r_f, 2) + effort
         v_f = x[K - 1, 3:5]
+        r = x[1:, 0:2] - cp.reshape(data["target"], (1, 2), order="C")
         # eq. 34 as an exact penalty: tan(gamma) (||r_xy|| - r_apex) - h <= 0
-        cone = cp.sum(
-            cp.pos(math.tan(s.glide_slope) * (cp.norm(x[1:, 0:2], 2, axis=1) - s.cone_apex_radius) + x[1:, 2])
-        )
+        cone = cp.sum(cp.pos(math.tan(s.glide_slope) * (cp.norm(r, 2, axis=1) - s.cone_apex_radius) + x[1:, 2]))
         # running distance from the target: keeps the energy-burning loiter close to it, a margin
         # against the wind the plan cannot know
-        dist = cp.sum_squares(x[1:, 0:2])
+        dist = cp.sum_squares(r)
         return (
-            s.w_miss * cp.norm(x[K - 1, 0:2], 2)
+            s.w_miss * cp.norm(r_f, 2)
             + s.w_glide_slope * cone
             + s.w_distance * s.nominal_dt * dist
-            + s.w_effort * s.nominal_dt * (cp.sum_squares(ds) + cp.sum_squares(da))
+            + effort
             + cp.abs(data["cross_dir"] @ v_f)
             + cp.pos(data["wind_dir"] @ v_f)
         )
@@ -422,9 +404,11 @@ def cost_terms(
     s = problem.settings
     d = problem.reference_data(X, U, 0.0) if data is None else data
     ds, da = 0.5 * (U[:, 0] + U[:, 1]), U[:, 1] - U[:, 0]
-    r = np.linalg.norm(X[:, 0:2], axis=1)
+    r = np.linalg.norm(X[:, 0:2] - d["target"], axis=1)
     cone = np.maximum(0.0, math.tan(s.glide_slope) * (r[1:] - s.cone_apex_radius) + X[1:, 2])
     v_f = X[-1, 3:5]
+    if "cross_dir" not in d:  # the minimum-landing-error problem
+        return {"miss": s.w_miss * r[-1], "effort": s.w_effort * s.nominal_dt * float(ds @ ds + da @ da)}
     return {
         "miss": s.w_miss * r[-1],
         "effort": s.w_effort * s.nominal_dt * float(ds @ ds + da @ da),
@@ -437,12 +421,36 @@ def cost_terms(
 @dataclass(frozen=True)
 class Plan:
     """A solved plan: node times t (K,) [s from the plan's start], states X (K, 15), commands
-    U (K, 2) (first-order hold between nodes), and the SCvx result."""
+    U (K, 2) (first-order hold between nodes), and the SCvx result; ``spec`` and ``substeps``:
+    what it was solved with; ``reachable``: whether its touchdown lies within
+    ``reach_tolerance`` of the target; ``fallback``: "none", or "min_landing_error" when it flies
+    to the best reachable point instead (``ParafoilPlanner.plan``)."""
 
     t: np.ndarray
     X: np.ndarray
     U: np.ndarray
     result: SCvxResult
+    spec: SolveSpec | None = None
+    substeps: int = 8
+    reachable: bool = True
+    fallback: str = "none"
+
+    @property
+    def usable(self) -> bool:
+        """Whether the plan may be flown: the solve did not fail, its commands are finite and its
+        virtual control is negligible (||nu||_1 < 1e-6, dynamically feasible)."""
+        rec = self.result.iterations[-1] if self.result.iterations else None
+        return (
+            self.result.status is not SolveStatus.FAILED
+            and bool(np.all(np.isfinite(self.U)))
+            and rec is not None
+            and rec.virtual_control_norm < 1e-6
+        )
+
+    @property
+    def planned_miss(self) -> float:
+        """Horizontal distance [m] of the plan's own touchdown from the target (the origin)."""
+        return float(np.hypot(*self.X[-1, 0:2]))
 
     @property
     def t_f(self) -> float:
@@ -479,87 +487,3 @@ def propagate(
         if touched or not finite:
             break
     return np.array(T), np.array(X)
-
-
-class ParafoilPlanner:
-    """Plans (and re-plans) with SCvx on :class:`ParafoilProblem`. The cvxpy problem is compiled on
-    the first plan and reused for every re-plan.
-
-    A cold plan (no ``warm``) runs the SCvx settings as given (Table 3's penalised trust region by
-    default), which moves far from the constant-brake guess in few iterations. A warm re-plan uses
-    ``replan_trust_region`` (default "adaptive": a hard radius with the ratio test) and the
-    tightened brake range: the penalised variant with Table 3's small w_Delta lets late re-plans
-    chatter between bang-bang brake profiles whose iterates are not dynamically feasible, so that
-    the flown plan's own touchdown drifted metres from the target (docs/guidance.md).
-    """
-
-    #: RK4 steps of the discretization satisfy h * rho(df/dx) <= stability_margin along the
-    #: guess (RK4's real stability limit is 2.785); the fastest body mode, roll subsidence, has
-    #: |lambda| ~ 20 1/s at the paper's fast start and ~ 9 1/s in the trim glide.
-    stability_margin = 2.0
-    max_substep = 0.5
-
-    def __init__(
-        self,
-        model: Model,
-        settings: ParafoilGuidanceSettings | None = None,
-        scvx: SCvxSettings | None = None,
-        replan_trust_region: str | None = "adaptive",
-    ) -> None:
-        if replan_trust_region is not None and replan_trust_region not in TRUST_REGIONS:
-            raise ValueError(
-                f"replan_trust_region = {replan_trust_region!r}; allowed: {list(TRUST_REGIONS)} "
-                "or None (the SCvx settings' own)"
-            )
-        self.replan_trust_region = replan_trust_region
-        self.problem = ParafoilProblem(model, np.zeros(15), None, settings)
-        self.scvx = scvx or SCvxSettings(K=20, max_iterations=10, build="parametric")
-        self.solver = SCvxSolver(self.problem, self.scvx)
-
-    def plan(
-        self,
-        x0: np.ndarray,
-        wind_N: np.ndarray,
-        warm: Plan | None = None,
-        elapsed: float = 0.0,
-        max_iterations: int | None = None,
-        first_replan: float | None = None,
-    ) -> Plan:
-        """A plan from state x0 (15,) in wind wind_N (3,) NED; warm-started from ``warm`` shifted by
-        ``elapsed`` seconds when given, else from the constant-brake search.
-
-        first_replan: for a cold plan, when [s] the first re-plan will come. The cold plan is then
-        tightened as that re-plan will be (the ramp starting at ``first_replan``), so the first
-        re-plan starts from a reference already inside its brake range. None: untightened."""
-        self.problem.x0 = np.asarray(x0, dtype=float).copy()
-        self.problem.wind_N = np.asarray(wind_N, dtype=float).copy()
-        K = self.scvx.K
-        if first_replan is not None and not (math.isfinite(first_replan) and first_replan >= 0.0):
-            raise ValueError(f"first_replan = {first_replan!r}; allowed: a time >= 0 [s] or None")
-        self.problem.tightened = warm is not None or first_replan is not None
-        self.problem.tighten_from = 0.0 if warm is not None or first_replan is None else float(first_replan)
-        if warm is not None:
-            X, U, sigma = warm.shifted(elapsed, K)
-            X[0] = self.problem.x0
-            # a reference inside the tightened brake range: the adaptive trust region's hard radius
-            # could otherwise leave no feasible step once it has shrunk (the first re-plan starts
-            # from the untightened first plan)
-            m = self.problem.brake_margins(K, sigma)
-            U = np.clip(U, m, 1.0 - m)
-        else:
-            X, U, sigma = self.problem.initial_guess(K)
-        # RK4 substeps of each interval from the guess's fastest mode at its two nodes and the
-        # node spacing (the fast start's transient needs short steps, the trim glide does not).
-        A, _ = self.problem.jacobians(X, U)
-        rho = np.max(np.abs(np.linalg.eigvals(A)), axis=1)
-        h = np.minimum(self.max_substep, self.stability_margin / np.maximum(np.maximum(rho[:-1], rho[1:]), 1e-6))
-        per = np.maximum(2, np.ceil(1.2 * sigma / (K - 1) / h)).astype(np.int64)
-        self.problem.interval_substeps = per
-        substeps = int(per.max())
-        tr = self.scvx.trust_region if warm is None or self.replan_trust_region is None else self.replan_trust_region
-        self.solver.settings = dataclasses.replace(
-            self.scvx, rk4_substeps=substeps, max_iterations=max_iterations or self.scvx.max_iterations, trust_region=tr
-        )
-        result = self.solver.solve((X, U, sigma))
-        t = np.linspace(0.0, result.sigma, K)
-        return Plan(t=t, X=result.X, U=np.clip(result.U, 0.0, 1.0), result=result)

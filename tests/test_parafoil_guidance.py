@@ -10,7 +10,8 @@ import pytest
 import titan_env  # noqa: F401
 from agents import load_policy
 from agents.expert import ExpertSettings, SCvxExpert, TrueWindExpert, obs_to_state
-from guidance.parafoil import ParafoilGuidanceSettings, ParafoilPlanner, ParafoilProblem, propagate
+from guidance.parafoil import ParafoilGuidanceSettings, ParafoilProblem, SolveSpec, propagate
+from guidance.planner import ParafoilPlanner, PlanOptions
 from guidance.scvx import check_jacobians
 from titan_env.core.dynamics import Model, derivative_batch
 from titan_env.core.frames import quat_from_euler
@@ -47,8 +48,7 @@ def test_problem_uses_the_simulators_own_dynamics():
 
 
 def test_initial_guess_lands(planner):
-    planner.problem.x0 = nominal_state()
-    X, U, sigma = planner.problem.initial_guess(20)
+    X, U, sigma = ParafoilProblem(Model.build(), nominal_state()).initial_guess(20)
     assert X.shape == (20, 15) and U.shape == (20, 2)
     assert abs(X[-1, 2]) < 1e-6 and 30 < sigma < 120
 
@@ -71,7 +71,7 @@ def test_nominal_plan_converges_and_flies(nominal_plan):
 
 def test_warm_replan_is_short(planner, nominal_plan):
     T, Xf = propagate(Model.build(), nominal_state(), nominal_plan, np.zeros(3))
-    plan = planner.plan(Xf[20], np.zeros(3), warm=nominal_plan, elapsed=T[20], max_iterations=5)
+    plan = planner.plan(Xf[20], np.zeros(3), warm=nominal_plan, elapsed=T[20], options=PlanOptions(max_iterations=5))
     assert len(plan.result.iterations) <= 5
     assert plan.result.iterations[-1].virtual_control_norm < 1e-6
     assert np.hypot(*plan.X[-1, :2]) < 0.1
@@ -80,9 +80,9 @@ def test_warm_replan_is_short(planner, nominal_plan):
 def test_warm_replan_uses_the_adaptive_trust_region_and_the_tightened_brake_range(planner, nominal_plan):
     assert nominal_plan.result.iterations[0].ratio is None  # the cold plan: penalised (Table 3)
     T, Xf = propagate(Model.build(), nominal_state(), nominal_plan, np.zeros(3))
-    plan = planner.plan(Xf[20], np.zeros(3), warm=nominal_plan, elapsed=T[20], max_iterations=5)
+    plan = planner.plan(Xf[20], np.zeros(3), warm=nominal_plan, elapsed=T[20], options=PlanOptions(max_iterations=5))
     assert plan.result.iterations[0].ratio is not None  # the ratio test ran: adaptive
-    margins = planner.problem.brake_margins(len(plan.t), plan.t_f)
+    margins = planner.problem.brake_margins(len(plan.t), plan.t_f, plan.spec)
     s = planner.problem.settings
     assert margins[0, 0] == 0.0 and margins[-1, 0] == pytest.approx(s.brake_margin)
     assert np.all(plan.U >= margins - 1e-6) and np.all(plan.U <= 1.0 - margins + 1e-6)
@@ -95,26 +95,27 @@ def test_cold_plan_tightened_from_its_first_replan(planner):
     """A cold plan that knows its first re-plan's time is tightened as that re-plan will be, so the
     re-plan starts inside its own brake range and converges like any later re-plan (3 iterations,
     not 5 from the untightened plan)."""
-    plan = planner.plan(nominal_state(), np.zeros(3), first_replan=3.0)
+    plan = planner.plan(nominal_state(), np.zeros(3), options=PlanOptions(first_replan=3.0))
     assert plan.result.converged, plan.result.message
-    margins = planner.problem.brake_margins(len(plan.t), plan.t_f)
+    margins = planner.problem.brake_margins(len(plan.t), plan.t_f, plan.spec)
     assert np.all(margins[plan.t <= 3.0] == 0.0) and margins[-1, 0] == pytest.approx(0.1)
     assert np.all(plan.U >= margins - 1e-6) and np.all(plan.U <= 1.0 - margins + 1e-6)
     T, Xf = propagate(Model.build(), nominal_state(), plan, np.zeros(3))
-    replan = planner.plan(Xf[30], np.zeros(3), warm=plan, elapsed=T[30], max_iterations=5)
+    replan = planner.plan(Xf[30], np.zeros(3), warm=plan, elapsed=T[30], options=PlanOptions(max_iterations=5))
     assert replan.result.converged and len(replan.result.iterations) <= 3
     for bad in (-1.0, math.nan, math.inf):
         with pytest.raises(ValueError, match="first_replan"):
-            planner.plan(nominal_state(), np.zeros(3), first_replan=bad)
+            PlanOptions(first_replan=bad)
 
 
 def test_rk4_substeps_follow_each_intervals_fastest_mode(planner, nominal_plan):
-    planner.plan(nominal_state(), np.zeros(3))
-    per = planner.problem.interval_substeps
+    plan = planner.plan(nominal_state(), np.zeros(3))
+    per = plan.spec.interval_substeps
     assert per.shape == (len(nominal_plan.t) - 1,) and per.min() >= 2
     # the paper's fast start (roll subsidence ~20 1/s) needs shorter steps than the trim glide
     assert per[0] > per[-1]
-    assert planner.solver.settings.rk4_substeps == per.max()
+    assert plan.substeps == per.max()
+    assert planner.solver.settings == planner.scvx  # per-solve settings are passed, not assigned
 
 
 def test_brake_margin_ramps_with_time_from_the_plans_start():
@@ -122,10 +123,10 @@ def test_brake_margin_ramps_with_time_from_the_plans_start():
         Model.build(), nominal_state(), settings=ParafoilGuidanceSettings(brake_margin=0.2, brake_margin_ramp=10.0)
     )
     assert np.all(pr.brake_margins(5, 40.0) == 0.0)  # a cold plan: untightened
-    pr.tightened = True
+    pr.spec = SolveSpec(x0=nominal_state(), tightened=True)
     np.testing.assert_allclose(pr.brake_margins(5, 40.0)[:, 1], [0.0, 0.2, 0.2, 0.2, 0.2])
     np.testing.assert_allclose(pr.brake_margins(3, 10.0)[:, 0], [0.0, 0.1, 0.2])
-    pr.tighten_from = 5.0  # a cold plan whose first re-plan comes at 5 s
+    pr.spec = SolveSpec(x0=nominal_state(), tightened=True, tighten_from=5.0)  # first re-plan at 5 s
     np.testing.assert_allclose(pr.brake_margins(5, 20.0)[:, 0], [0.0, 0.0, 0.1, 0.2, 0.2])
     with pytest.raises(ValueError, match="brake_margin"):
         ParafoilGuidanceSettings(brake_margin=0.5)
@@ -165,7 +166,7 @@ def test_true_wind_expert_reads_the_simulators_wind():
     for _ in range(3):
         obs, *_ = env.step(expert.predict(obs)[0])
     expert.predict(obs)
-    w = env.unwrapped._cur_wind
+    w = env.unwrapped._cur_wind  # the test may read the hidden value the accessor must match
     np.testing.assert_array_equal(expert._episodes[0].wind.w, [w[1], w[0], -w[2]])
     with pytest.raises(ValueError, match="no simulator wind"):
         TrueWindExpert(object())

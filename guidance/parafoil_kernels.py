@@ -1,0 +1,132 @@
+"""Compiled (numba) kernels of the parafoil guidance problem (``guidance.parafoil``).
+
+``alpha_and_gradient``: the canopy angle of attack and its state gradient (the linearised eq. 37).
+``discretize_foh``: the FOH discretization of dx/dtau = sigma f(x, u) on the simulator's own
+dynamics, split into its RK4 state stages and the variational (linearisation) step.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from titan_env.core.dynamics import aero_loads, derivative, jacobians
+
+
+@nb.njit(cache=True)
+def alpha_and_gradient(X, w, p):
+    """Canopy angle of attack (K,) and its gradient w.r.t. the state (K, 15), complex step."""
+    K, n = X.shape
+    a = np.empty(K)
+    g = np.empty((K, n))
+    for k in range(K):
+        _, _, al, _, _ = aero_loads(X[k], w, p)
+        a[k] = al
+        xc = X[k].astype(np.complex128)
+        for j in range(n):
+            xc[j] += 1e-30j
+            _, _, ac, _, _ = aero_loads(xc, w, p)
+            g[k, j] = ac.imag / 1e-30
+            xc[j] = X[k, j]
+    return a, g
+
+
+@nb.njit(cache=True)
+def _rk4_stages(x, u0, uh, u1, sh, w, p, k1, k2, k3, k4, xt):
+    """The four RK4 stages k1..k4 of one substep of length sh [s] from x (FOH controls u0, uh, u1
+    at its start, middle and end); returns the midpoint-stage state (for the Jacobian)."""
+    n = x.shape[0]
+    derivative(x, u0, w, p, k1)
+    for j in range(n):
+        xt[j] = x[j] + 0.5 * sh * k1[j]
+    derivative(xt, uh, w, p, k2)
+    for j in range(n):
+        xt[j] = x[j] + 0.5 * sh * k2[j]
+    xmid = xt.copy()
+    derivative(xt, uh, w, p, k3)
+    for j in range(n):
+        xt[j] = x[j] + sh * k3[j]
+    derivative(xt, u1, w, p, k4)
+    return xmid
+
+
+@nb.njit(cache=True)
+def _variational_step(Phi, Bm, Bp, S, A, B, sigma, h, lams, k1, k2, k3, k4, free_final_time):
+    """One RK4 step of the variational equations Y' = sigma (A Y + G(tau)) with A frozen; lams =
+    (l0, lh, l1), the FOH weights of u_k+1 at the substep's start, middle and end. Updates Bm, Bp
+    in place and returns the new (Phi, S)."""
+    M = sigma * A
+    Bs = sigma * B
+    P1 = M @ Phi
+    P2 = M @ (Phi + 0.5 * h * P1)
+    P3 = M @ (Phi + 0.5 * h * P2)
+    P4 = M @ (Phi + h * P3)
+    Phi = Phi + h / 6.0 * (P1 + 2.0 * P2 + 2.0 * P3 + P4)
+    l0, lh, l1 = lams
+    for Y, c in ((Bm, 0), (Bp, 1)):
+        g0 = Bs * (l0 if c == 1 else 1.0 - l0)
+        gh = Bs * (lh if c == 1 else 1.0 - lh)
+        g1 = Bs * (l1 if c == 1 else 1.0 - l1)
+        Q1 = M @ Y + g0
+        Q2 = M @ (Y + 0.5 * h * Q1) + gh
+        Q3 = M @ (Y + 0.5 * h * Q2) + gh
+        Q4 = M @ (Y + h * Q3) + g1
+        Y += h / 6.0 * (Q1 + 2.0 * Q2 + 2.0 * Q3 + Q4)
+    if free_final_time:
+        s1 = M @ S + k1
+        s2 = M @ (S + 0.5 * h * s1) + k2
+        s3 = M @ (S + 0.5 * h * s2) + k3
+        s4 = M @ (S + h * s3) + k4
+        S = S + h / 6.0 * (s1 + 2.0 * s2 + 2.0 * s3 + s4)
+    return Phi, S
+
+
+@nb.njit(cache=True)
+def discretize_foh(X, U, sigma, w, p, substeps, free_final_time, jacobian_hold):
+    """FOH discretization of dx/dtau = sigma f(x, u) on K uniform nodes, compiled.
+
+    The state is propagated with full RK4 (``x_prop`` is the nonlinear flow, to RK4 accuracy). The
+    variational equations for Phi, Bm, Bp and S use RK4 with the Jacobians frozen at a substep's
+    midpoint stage, refreshed after ``jacobian_hold`` seconds of substeps: one complex-step
+    Jacobian per that many substeps instead of four per substep. ``substeps`` (K-1,) gives each
+    interval its own number of RK4 substeps. That approximates only the linearisation,
+    which steers the SCvx iterations; the defects, and hence the dynamic feasibility of a
+    converged plan, come from the exact propagation.
+    """
+    K, n = X.shape
+    m = U.shape[1]
+    A_out = np.empty((K - 1, n, n))
+    Bm_out = np.zeros((K - 1, n, m))
+    Bp_out = np.zeros((K - 1, n, m))
+    S_out = np.zeros((K - 1, n))
+    x_prop = np.empty((K - 1, n))
+    k1, k2, k3, k4, xt = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    A = np.zeros((n, n))
+    B = np.zeros((n, m))
+    for k in range(K - 1):
+        x = X[k].copy()
+        Phi = np.eye(n)
+        Bm = np.zeros((n, m))
+        Bp = np.zeros((n, m))
+        S = np.zeros(n)
+        ns = substeps[k]
+        h = 1.0 / ((K - 1) * ns)
+        sh = sigma * h
+        jacobian_every = max(1, int(jacobian_hold / sh)) if sh > 0.0 else 1
+        for i in range(ns):
+            lams = (i / ns, (i + 0.5) / ns, (i + 1.0) / ns)
+            u0 = (1.0 - lams[0]) * U[k] + lams[0] * U[k + 1]
+            uh = (1.0 - lams[1]) * U[k] + lams[1] * U[k + 1]
+            u1 = (1.0 - lams[2]) * U[k] + lams[2] * U[k + 1]
+            xmid = _rk4_stages(x, u0, uh, u1, sh, w, p, k1, k2, k3, k4, xt)
+            if i % jacobian_every == 0:
+                A, B = jacobians(xmid, uh, w, p)  # the midpoint stage
+            Phi, S = _variational_step(Phi, Bm, Bp, S, A, B, sigma, h, lams, k1, k2, k3, k4, free_final_time)
+            for j in range(n):
+                x[j] = x[j] + sh / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        x_prop[k] = x
+        A_out[k] = Phi
+        Bm_out[k] = Bm
+        Bp_out[k] = Bp
+        S_out[k] = S
+    return A_out, Bm_out, Bp_out, S_out, x_prop

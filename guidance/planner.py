@@ -1,0 +1,193 @@
+"""Plans and re-plans of the parafoil with SCvx, and what they do when the target is out of reach.
+
+``ParafoilPlanner.plan`` solves :class:`guidance.parafoil.ParafoilProblem` for the current state
+and wind estimate. Each solve's settings (tightening, substeps, iteration cap, trust region, aim
+point) are built as frozen values (``SolveSpec``, ``SCvxSettings``) and handed to the problem and
+the solver; nothing is mutated in place.
+
+Never giving up (docs/guidance.md, "Out of reach"): when a cold plan fails, or converges with its
+touchdown farther than ``reach_tolerance`` from the target, the planner solves the minimum-
+landing-error problem (the terminal position as the cost, the landing constraint dropped; Blackmore,
+Acikmese & Scharf 2010) from a turn-then-glide guess, and then the full problem aimed at that best
+reachable point (the effort, heading and glide-slope terms of the full cost, now about a point it
+can reach). The plan reports ``reachable`` and ``fallback``; if even that plan is not usable it is
+returned unusable and the caller flies its own fallback law (the expert flies the homing law).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from titan_env.core.dynamics import Model
+
+from .parafoil import ParafoilGuidanceSettings, ParafoilProblem, Plan, SolveSpec
+from .scvx import TRUST_REGIONS, SCvxSettings, SCvxSolver
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """Per-call options of :meth:`ParafoilPlanner.plan`.
+
+    max_iterations: SCvx iteration cap of this plan (None: the planner's SCvx settings').
+    first_replan: for a cold plan, when [s] the first re-plan will come. The cold plan is then
+        tightened as that re-plan will be (the ramp starting at ``first_replan``), so the first
+        re-plan starts from a reference already inside its brake range. None: untightened.
+    fallback: solve the minimum-landing-error problem when a cold plan cannot reach the target
+        (or a plan is not usable); False returns the first solve as it is.
+    """
+
+    max_iterations: int | None = None
+    first_replan: float | None = None
+    fallback: bool = True
+
+    def __post_init__(self) -> None:
+        if self.first_replan is not None and not (math.isfinite(self.first_replan) and self.first_replan >= 0.0):
+            raise ValueError(f"PlanOptions.first_replan = {self.first_replan!r}; allowed: a time >= 0 [s] or None")
+        if self.max_iterations is not None and not (
+            isinstance(self.max_iterations, int) and 1 <= self.max_iterations <= 1000
+        ):
+            raise ValueError(
+                f"PlanOptions.max_iterations = {self.max_iterations!r}; allowed: None or an int in [1, 1000]"
+            )
+
+
+class ParafoilPlanner:
+    """Plans (and re-plans) with SCvx on :class:`ParafoilProblem`. The cvxpy problem is compiled on
+    the first plan and reused for every re-plan (one build per trust region and landing variant).
+
+    A cold plan (no ``warm``) runs the SCvx settings as given (Table 3's penalised trust region by
+    default), which moves far from the constant-brake guess in few iterations. A warm re-plan uses
+    ``replan_trust_region`` (default "adaptive": a hard radius with the ratio test) and the
+    tightened brake range: the penalised variant with Table 3's small w_Delta lets late re-plans
+    chatter between bang-bang brake profiles whose iterates are not dynamically feasible, so that
+    the flown plan's own touchdown drifted metres from the target (docs/guidance.md).
+    """
+
+    #: RK4 steps of the discretization satisfy h * rho(df/dx) <= stability_margin along the
+    #: guess (RK4's real stability limit is 2.785); the fastest body mode, roll subsidence, has
+    #: |lambda| ~ 20 1/s at the paper's fast start and ~ 9 1/s in the trim glide.
+    stability_margin = 2.0
+    max_substep = 0.5
+
+    def __init__(
+        self,
+        model: Model,
+        settings: ParafoilGuidanceSettings | None = None,
+        scvx: SCvxSettings | None = None,
+        replan_trust_region: str | None = "adaptive",
+    ) -> None:
+        if replan_trust_region is not None and replan_trust_region not in TRUST_REGIONS:
+            raise ValueError(
+                f"replan_trust_region = {replan_trust_region!r}; allowed: {list(TRUST_REGIONS)} "
+                "or None (the SCvx settings' own)"
+            )
+        self.replan_trust_region = replan_trust_region
+        self.problem = ParafoilProblem(model, None, None, settings)
+        self.scvx = scvx or SCvxSettings(K=20, max_iterations=10, build="parametric")
+        self.solver = SCvxSolver(self.problem, self.scvx)
+
+    def plan(
+        self,
+        x0: np.ndarray,
+        wind_N: np.ndarray,
+        warm: Plan | None = None,
+        elapsed: float = 0.0,
+        options: PlanOptions | None = None,
+    ) -> Plan:
+        """A plan from state x0 (15,) in wind wind_N (3,) NED; warm-started from ``warm`` shifted by
+        ``elapsed`` seconds when given (aiming where ``warm`` aimed), else cold from the
+        constant-brake search. See the module docstring for the out-of-reach fallback; the result
+        may be unusable (``Plan.usable``) when every solve failed."""
+        opt = options if options is not None else PlanOptions()
+        aim = np.zeros(2) if warm is None or warm.spec is None else warm.spec.target_N
+        plan = self._solve(x0, wind_N, warm, elapsed, opt, aim, "target")
+        tol = self.problem.settings.reach_tolerance
+        if plan.usable and (warm is not None or plan.planned_miss <= tol):
+            reachable = plan.planned_miss <= tol
+            fallback = "none" if warm is None or warm.fallback == "none" else warm.fallback
+            return dataclasses.replace(plan, reachable=reachable, fallback=fallback)
+        if not opt.fallback:
+            return dataclasses.replace(plan, reachable=plan.usable and plan.planned_miss <= tol)
+        return self._best_reachable(x0, wind_N, opt, plan)
+
+    def _best_reachable(self, x0, wind_N, opt: PlanOptions, first: Plan) -> Plan:
+        """The minimum-landing-error plan, then the full problem aimed at its touchdown point."""
+        tol = self.problem.settings.reach_tolerance
+        cold = dataclasses.replace(opt, max_iterations=None)
+        best = self._solve(x0, wind_N, None, 0.0, cold, np.zeros(2), "min_error", guess="homing")
+        logger.info(
+            "planner: target out of reach (first solve %s, planned miss %.1f m); minimum landing error %s, %.1f m",
+            first.result.status.value,
+            first.planned_miss,
+            best.result.status.value,
+            best.planned_miss,
+        )
+        if not best.usable:
+            return dataclasses.replace(first if first.usable else best, reachable=False)
+        if best.planned_miss <= tol:  # reachable after all (the constant-brake guess was the trouble)
+            aim, fallback = np.zeros(2), "none"
+        else:
+            aim, fallback = best.X[-1, 0:2].copy(), "min_landing_error"
+        warm = (best.X, best.U, best.result.sigma)
+        plan = self._solve(x0, wind_N, None, 0.0, cold, aim, "target", guess=warm)
+        if not plan.usable or np.hypot(*(plan.X[-1, 0:2] - aim)) > tol:
+            plan = dataclasses.replace(best, spec=dataclasses.replace(best.spec, target_N=best.X[-1, 0:2].copy()))
+        return dataclasses.replace(plan, reachable=plan.planned_miss <= tol, fallback=fallback)
+
+    def _interval_substeps(self, X: np.ndarray, U: np.ndarray, sigma: float, K: int) -> np.ndarray:
+        """RK4 substeps of each interval from the guess's fastest mode at its two nodes and the node
+        spacing (the fast start's transient needs short steps, the trim glide does not)."""
+        A, _ = self.problem.jacobians(X, U)
+        rho = np.max(np.abs(np.linalg.eigvals(A)), axis=1)
+        h = np.minimum(self.max_substep, self.stability_margin / np.maximum(np.maximum(rho[:-1], rho[1:]), 1e-6))
+        return np.maximum(2, np.ceil(1.2 * sigma / (K - 1) / h)).astype(np.int64)
+
+    def _solve(self, x0, wind_N, warm, elapsed, opt: PlanOptions, aim, landing, guess=None) -> Plan:
+        """One SCvx solve; ``guess``: None (warm shift or constant-brake search), "homing" (the
+        turn-then-glide guess) or an (X, U, sigma) triple."""
+        K = self.scvx.K
+        tightened = warm is not None or opt.first_replan is not None
+        spec = SolveSpec(
+            x0=x0,
+            wind_N=wind_N,
+            tightened=tightened,
+            tighten_from=0.0 if warm is not None or opt.first_replan is None else float(opt.first_replan),
+            target_N=aim,
+            landing=landing,
+        )
+        self.problem.spec = spec
+        if warm is not None:
+            X, U, sigma = warm.shifted(elapsed, K)
+            X[0] = spec.x0
+            # a reference inside the tightened brake range: the adaptive trust region's hard radius
+            # could otherwise leave no feasible step once it has shrunk (the first re-plan starts
+            # from the untightened first plan)
+            m = self.problem.brake_margins(K, sigma)
+            U = np.clip(U, m, 1.0 - m)
+        elif guess == "homing":
+            X, U, sigma = self.problem.homing_guess(K)
+        elif guess is not None:
+            X, U, sigma = (np.array(guess[0]), np.array(guess[1]), float(guess[2]))
+            X[0] = spec.x0
+        else:
+            X, U, sigma = self.problem.initial_guess(K)
+        per = self._interval_substeps(X, U, sigma, K)
+        spec = dataclasses.replace(spec, interval_substeps=per)
+        self.problem.spec = spec
+        tr = self.scvx.trust_region if warm is None or self.replan_trust_region is None else self.replan_trust_region
+        settings = dataclasses.replace(
+            self.scvx,
+            rk4_substeps=int(per.max()),
+            max_iterations=opt.max_iterations or self.scvx.max_iterations,
+            trust_region=tr,
+        )
+        result = self.solver.solve((X, U, sigma), settings=settings)
+        t = np.linspace(0.0, result.sigma, K)
+        return Plan(t=t, X=result.X, U=np.clip(result.U, 0.0, 1.0), result=result, spec=spec, substeps=int(per.max()))
