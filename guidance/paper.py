@@ -15,20 +15,16 @@ State x (13): r_I (0:3), v_I (3:6), q (6:10), omega_B (10:13).
 Control u (6): F_I (0:3) aerodynamic force in ENU [N] (the paper's code puts F_A straight into
 the inertial translational dynamics), M_B (3:6) aerodynamic moment, body [N m].
 
-Run ``python -m guidance.paper --out DIR``.
+Run ``python -m guidance.paper --out DIR`` (the CLI is ``guidance.paper_cli``).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import logging
 import math
 import sys
-import time
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, replace
-from pathlib import Path
+from dataclasses import dataclass, replace
 from typing import Any
 
 import cvxpy as cp
@@ -36,6 +32,7 @@ import numpy as np
 
 from guidance.discretize import Discretization, propagate
 from guidance.discretize import discretize as rk4_discretize
+from guidance.paper_quaternions import dcm_GB, omega_matrix, q_G_to_NED, skew, xi_matrix  # noqa: F401 (re-exported)
 from guidance.scvx import Scaling, SCvxResult, SCvxSettings, SCvxSolver
 
 logger = logging.getLogger(__name__)
@@ -120,60 +117,56 @@ class PaperParams:
 PRINTED_M_MIN = 7 * 251.7137  # [N m], the paper's appendix-B value
 
 
-# --------------------------------------------------------------------------------------------
-# Quaternion helpers (vectorised over a leading axis)
-# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PaperStoppingRule:
+    """When an SCvx iterate of the paper's problem is a solution (docs/guidance.md, "Stopping rule").
 
+    Feasibility: ||nu||_1 <= nu_tol (Table 3's 1e-9, scaled units), and every interval's nonlinear
+    defect (the propagation from node k minus node k+1) within, per state group,
+    position_m [m] = 1e-3: 69 intervals of 1 mm add up to at most 6.9 cm, under the 0.1 m landing
+        tolerance;
+    velocity_mps [m/s] = 1e-5: a velocity defect moves the touchdown by at most t_f = 76 s times
+        itself, 0.76 mm per interval, 5.2 cm over all 69;
+    quaternion = 5e-4 per component: an attitude error of about 2 |dq| = 1e-3 rad (0.06 deg), which
+        moves the AoA bound's body-normal velocity by at most |v| 1e-3 = 1.2 cm/s at the start's
+        12 m/s (the attitude enters nothing else; the force is an inertial control);
+    rate_rad_s [rad/s] = 1e-4: 1.1e-4 rad of attitude over one 1.1 s interval.
+    Stationarity: the relative change of the cost from the previous accepted iterate at most
+    cost_rtol = 1e-4: the cost is the squared force over F_max = 1121.5 N, a bound printed to 5
+    significant figures, so a cost settled to 1e-4 is settled to the precision of the data.
+    """
 
-def dcm_GB(q: np.ndarray) -> np.ndarray:
-    """C_GB (N, 3, 3) from scalar-first q (N, 4) (not renormalised): v_G = C_GB v_B."""
-    q0, q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.stack(
-        [
-            np.stack([q0**2 + q1**2 - q2**2 - q3**2, 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2)], -1),
-            np.stack([2 * (q1 * q2 + q0 * q3), q0**2 - q1**2 + q2**2 - q3**2, 2 * (q2 * q3 - q0 * q1)], -1),
-            np.stack([2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0**2 - q1**2 - q2**2 + q3**2], -1),
-        ],
-        axis=1,
-    )
+    nu_tol: float = 1e-9
+    position_m: float = 1e-3
+    velocity_mps: float = 1e-5
+    quaternion: float = 5e-4
+    rate_rad_s: float = 1e-4
+    cost_rtol: float = 1e-4
 
+    def __post_init__(self) -> None:
+        for f in ("nu_tol", "position_m", "velocity_mps", "quaternion", "rate_rad_s", "cost_rtol"):
+            _positive(self, f)
 
-def omega_matrix(w: np.ndarray) -> np.ndarray:
-    """Omega(omega_B) (N, 4, 4) of eq. 6: q_dot = 0.5 Omega q."""
-    wx, wy, wz = w[:, 0], w[:, 1], w[:, 2]
-    z = np.zeros_like(wx)
-    return np.stack(
-        [
-            np.stack([z, -wx, -wy, -wz], -1),
-            np.stack([wx, z, wz, -wy], -1),
-            np.stack([wy, -wz, z, wx], -1),
-            np.stack([wz, wy, -wx, z], -1),
-        ],
-        axis=1,
-    )
+    def defect_tolerance(self) -> np.ndarray:
+        """(13,) the per-state defect bounds in the state's units (r, v, q, omega)."""
+        return np.repeat([self.position_m, self.velocity_mps, self.quaternion, self.rate_rad_s], [3, 3, 4, 3])
 
+    def settings(self, base: SCvxSettings) -> SCvxSettings:
+        """``base`` with this rule as its convergence test."""
+        return replace(base, stopping="feasibility_cost", nu_tol=self.nu_tol, cost_rtol=self.cost_rtol)
 
-def xi_matrix(q: np.ndarray) -> np.ndarray:
-    """Xi(q) (N, 4, 3) with Omega(w) q = Xi(q) w."""
-    q0, q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.stack(
-        [
-            np.stack([-q1, -q2, -q3], -1),
-            np.stack([q0, -q3, q2], -1),
-            np.stack([q3, q0, -q1], -1),
-            np.stack([-q2, q1, q0], -1),
-        ],
-        axis=1,
-    )
-
-
-def q_G_to_NED(q_GB: np.ndarray) -> np.ndarray:
-    """q_{B|G} (N, 4) -> q_{B|NED} (N, 4): q_NB = q_NG (x) q_GB, G = East-South-Down."""
-    # C_NG maps (E, S, D) components to (N, E, D): +90 deg about Down (heading East).
-    a = np.array([1.0, 0.0, 0.0, 1.0]) / math.sqrt(2.0)
-    p0, pv = a[0], a[1:]
-    r0, rv = q_GB[:, :1], q_GB[:, 1:]
-    return np.hstack([p0 * r0 - rv @ pv[:, None], p0 * rv + r0 * pv + np.cross(pv, rv)])
+    def defects(self, problem: PaperProblem, X: np.ndarray, U: np.ndarray, settings: SCvxSettings) -> dict:
+        """The largest nonlinear defect of each state group [its units] of the trajectory (X, U)."""
+        d = problem.discretize(
+            X, U, problem.params.t_f, hold=settings.hold, free_final_time=False, substeps=settings.rk4_substeps
+        )
+        D = np.max(np.abs(d.x_prop - X[1:]), axis=0)
+        return {
+            "position_m": float(D[0:3].max()),
+            "velocity_mps": float(D[3:6].max()),
+            "quaternion": float(D[6:10].max()),
+            "rate_rad_s": float(D[10:13].max()),
+        }
 
 
 # --------------------------------------------------------------------------------------------
@@ -182,14 +175,16 @@ def q_G_to_NED(q_GB: np.ndarray) -> np.ndarray:
 
 
 class PaperProblem:
-    """The paper's problem for :class:`guidance.scvx.SCvxSolver` (fixed final time)."""
+    """The paper's problem for :class:`guidance.scvx.SCvxSolver` (fixed final time); ``rule``: the
+    stopping rule whose defect tolerances the engine's "feasibility_cost" test reads."""
 
     n_x = N_X
     n_u = N_U
     free_final_time = False
 
-    def __init__(self, params: PaperParams | None = None) -> None:
+    def __init__(self, params: PaperParams | None = None, rule: PaperStoppingRule | None = None) -> None:
         self.params = params if params is not None else PaperParams()
+        self.rule = rule if rule is not None else PaperStoppingRule()
         p = self.params
         self._I = np.asarray(p.inertia, dtype=float)
         self._g_I = np.array([0.0, 0.0, -p.g])
@@ -217,7 +212,7 @@ class PaperProblem:
         A[:, 6:10, 10:13] = 0.5 * xi_matrix(q)
         # d/dw of -(w x Iw) = -[w x] I + [(I w) x]
         Iw = w * self._I
-        A[:, 10:13, 10:13] = (-_skew(w) * self._I[None, None, :] + _skew(Iw)) / self._I[None, :, None]
+        A[:, 10:13, 10:13] = (-skew(w) * self._I[None, None, :] + skew(Iw)) / self._I[None, :, None]
         B[:, 3:6, 0:3] = np.eye(3) / self.params.mass
         B[:, 10:13, 3:6] = np.diag(1.0 / self._I)
         return A, B
@@ -245,6 +240,10 @@ class PaperProblem:
         x_prop[:, 6:10] += shift
         w[:, 6:10] += shift
         return replace(d, x_prop=x_prop, w=w)
+
+    def defect_tolerance(self) -> np.ndarray:
+        """The engine's hook: per-state defect bounds of the stopping rule (``PaperStoppingRule``)."""
+        return self.rule.defect_tolerance()
 
     # ---- scaling and guess -------------------------------------------------------------------
     def scaling(self) -> Scaling:
@@ -367,18 +366,6 @@ class PaperProblem:
         return out
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    z = np.zeros(v.shape[0])
-    return np.stack(
-        [
-            np.stack([z, -v[:, 2], v[:, 1]], -1),
-            np.stack([v[:, 2], z, -v[:, 0]], -1),
-            np.stack([-v[:, 1], v[:, 0], z], -1),
-        ],
-        axis=1,
-    )
-
-
 def _unit_rows(V: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     n = np.linalg.norm(V, axis=1, keepdims=True)
     out = np.where(n > 1e-9, V / np.maximum(n, 1e-300), fallback[None, :])
@@ -466,8 +453,13 @@ class PaperSolution:
         return max(self.violations.values())
 
 
-def solve_case(params: PaperParams, settings: SCvxSettings, initial_guess: tuple | None = None) -> PaperSolution:
-    problem = PaperProblem(params)
+def solve_case(
+    params: PaperParams,
+    settings: SCvxSettings,
+    initial_guess: tuple | None = None,
+    rule: PaperStoppingRule | None = None,
+) -> PaperSolution:
+    problem = PaperProblem(params, rule)
     result = SCvxSolver(problem, settings).solve(initial_guess)
     return evaluate(problem, result, settings)
 
@@ -497,176 +489,7 @@ def sensitivity_cases(base: PaperParams) -> list[tuple[float, float, PaperParams
     return cases
 
 
-def _case_summary(sol: PaperSolution) -> dict[str, Any]:
-    res = sol.result
-    last = res.iterations[-1]
-    return {
-        "converged": res.converged,
-        "status": res.status.value,
-        "message": res.message,
-        "iterations": len(res.iterations),
-        "virtual_control_norm": last.virtual_control_norm,
-        "step_size": last.step_size,
-        "final_position_error_m": sol.final_position_error_m,
-        "final_velocity_error_mps": sol.final_velocity_error_mps,
-        "max_constraint_violation": sol.max_constraint_violation,
-        "solve_time_s": res.wall_time_s,
-        "solver_time_s": res.solver_time_s,
-        "cost": last.cost,
-    }
-
-
-# --------------------------------------------------------------------------------------------
-# CLI
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class PaperRunConfig:
-    """What ``python -m guidance.paper`` runs. out: output directory; K: nodes; sensitivity:
-    solve the 13 cases; printed_moment_bound: use the paper's M_min (infeasible) instead of the
-    variant M_min = 0; trust_region / hold / build: engine options; max_iterations: i_max
-    (Table 3: 10)."""
-
-    out: str
-    K: int = 70
-    max_iterations: int = 10
-    sensitivity: bool = True
-    printed_moment_bound: bool = False
-    trust_region: str = "penalized"
-    hold: str = "foh"
-    build: str = "rebuild"
-    plots: bool = True
-
-
-def run(config: PaperRunConfig, progress=None) -> dict[str, Any]:
-    """Solve the nominal case (and the sensitivity cases), write outputs, return the summary.
-
-    ``progress``: optional callable taking one line of text (the CLI prints it)."""
-    say = progress if progress is not None else (lambda s: None)
-    out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
-    settings = SCvxSettings(
-        K=config.K,
-        trust_region=config.trust_region,
-        hold=config.hold,
-        build=config.build,
-        max_iterations=config.max_iterations,
-    )
-    base = PaperParams(M_min=PRINTED_M_MIN if config.printed_moment_bound else 0.0)
-    arg = moment_bound_infeasibility(replace(base, M_min=PRINTED_M_MIN), config.K)
-    cases = sensitivity_cases(base) if config.sensitivity else [(1.0, 1.0, base)]
-    sols: list[PaperSolution] = []
-    entries = []
-    t0 = time.perf_counter()
-    for rs, vs, params in cases:
-        sol = solve_case(params, settings)
-        sols.append(sol)
-        e = {"r0_scale": rs, "v0_scale": vs, **_case_summary(sol)}
-        entries.append(e)
-        say(
-            f"case r0x{rs:<4g} v0x{vs:<4g}: {e['status']:<14} it={e['iterations']:2d} "
-            f"|r_f|={e['final_position_error_m']:.2e} m |v_f|={e['final_velocity_error_mps']:.2e}"
-            f" m/s viol={e['max_constraint_violation']:.1e} t={e['solve_time_s']:.2f}s"
-        )
-    nominal = sols[0]
-    summary = {
-        **_case_summary(nominal),
-        "constraint_violations": nominal.violations,
-        "sensitivity": entries if config.sensitivity else [],
-        "all_cases_converged": all(e["converged"] for e in entries),
-        "total_time_s": time.perf_counter() - t0,
-        "printed_moment_bound_argument": {
-            "M_min_printed_Nm": PRINTED_M_MIN,
-            "dt_s": arg.dt,
-            "min_rate_change_rad_s": arg.min_rate_change,
-            "allowed_rate_change_rad_s": arg.allowed_rate_change,
-            "infeasible": arg.infeasible,
-        },
-        "config": asdict(config),
-        "params": asdict(base),
-        "settings": asdict(settings),
-        "iterations_history": [asdict(r) for r in nominal.result.iterations],
-    }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
-    _save_solution(out / "solution.npz", nominal)
-    if config.sensitivity:
-        np.savez(
-            out / "sensitivity.npz",
-            r0_scale=np.array([c[0] for c in cases]),
-            v0_scale=np.array([c[1] for c in cases]),
-            t=np.stack([s.t for s in sols]),
-            r_I=np.stack([s.result.X[:, 0:3] for s in sols]),
-            v_I=np.stack([s.result.X[:, 3:6] for s in sols]),
-        )
-    if config.plots:
-        from guidance import paper_plots
-
-        paper_plots.plot_all(out)
-    return summary
-
-
-def _save_solution(path: Path, sol: PaperSolution) -> None:
-    X, U = sol.result.X, sol.result.U
-    it = sol.result.iterations
-    np.savez(
-        path,
-        t=sol.t,
-        r_I=X[:, 0:3],
-        v_I=X[:, 3:6],
-        q=X[:, 6:10],
-        q_NB=q_G_to_NED(X[:, 6:10]),
-        omega_B=X[:, 10:13],
-        F_I=U[:, 0:3],
-        M_B=U[:, 3:6],
-        r_I_prop=sol.X_prop[:, 0:3],
-        v_I_prop=sol.X_prop[:, 3:6],
-        history_virtual_control=np.array([r.virtual_control_norm for r in it]),
-        history_step=np.array([r.step_size for r in it]),
-        history_defect=np.array([r.defect for r in it]),
-    )
-
-
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m guidance.paper", description=__doc__.split("\n")[0])
-    ap.add_argument("--out", required=True, help="output directory")
-    ap.add_argument("--K", type=int, default=70, help="temporal nodes (paper: 70)")
-    ap.add_argument("--max-iterations", type=int, default=10, help="SCvx iteration cap i_max (Table 3: 10)")
-    ap.add_argument("--no-sensitivity", action="store_true", help="solve the nominal case only")
-    ap.add_argument("--no-plots", action="store_true")
-    ap.add_argument(
-        "--printed-moment-bound",
-        action="store_true",
-        help="use the paper's M_min = 7 F_min (infeasible) instead of M_min = 0",
-    )
-    ap.add_argument("--trust-region", choices=("penalized", "adaptive"), default="penalized")
-    ap.add_argument("--hold", choices=("foh", "zoh"), default="foh")
-    ap.add_argument("--build", choices=("parametric", "rebuild"), default="rebuild")
-    ap.add_argument("-v", "--verbose", action="store_true", help="log SCvx iterations")
-    a = ap.parse_args(argv)
-    logging.basicConfig(
-        level=logging.DEBUG if a.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
-    )
-    cfg = PaperRunConfig(
-        out=a.out,
-        K=a.K,
-        sensitivity=not a.no_sensitivity,
-        printed_moment_bound=a.printed_moment_bound,
-        trust_region=a.trust_region,
-        hold=a.hold,
-        build=a.build,
-        plots=not a.no_plots,
-        max_iterations=a.max_iterations,
-    )
-    summary = run(cfg, progress=lambda s: print(s, flush=True))
-    print(
-        f"nominal: converged={summary['converged']} iterations={summary['iterations']} "
-        f"|r_f|={summary['final_position_error_m']:.3e} m "
-        f"|v_f|={summary['final_velocity_error_mps']:.3e} m/s "
-        f"max violation={summary['max_constraint_violation']:.2e}; wrote {a.out}"
-    )
-    return 0 if summary["converged"] else 1
-
-
 if __name__ == "__main__":
+    from guidance.paper_cli import main
+
     sys.exit(main())

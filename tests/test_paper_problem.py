@@ -13,14 +13,15 @@ from guidance.paper import (
     PRINTED_M_MIN,
     PaperParams,
     PaperProblem,
+    PaperStoppingRule,
     dcm_GB,
-    main,
     moment_bound_infeasibility,
     moment_bound_subproblem_status,
     q_G_to_NED,
     sensitivity_cases,
     solve_case,
 )
+from guidance.paper_cli import main
 from guidance.scvx import SCvxSettings, SCvxSolver, SolveStatus, check_jacobians
 
 K_FAST = 15
@@ -140,10 +141,24 @@ def test_params_validation():
 
 def test_cli_end_to_end(tmp_path):
     out = tmp_path / "run"
-    main(["--out", str(out), "--K", str(K_FAST), "--no-sensitivity"])
+    rc = main(["--out", str(out), "--K", str(K_FAST), "--no-sensitivity"])
     summary = json.loads((out / "summary.json").read_text())
+    assert rc == (0 if summary["all_cases_converged"] else 1)
+    rule = summary["stopping_rule"]
+    assert rule["name"] == "feasibility_cost" and rule["position_m"] == 1e-3 and rule["cost_rtol"] == 1e-4
+    d = summary["last_defect"]
+    # converged means the rule: the recorded last iterate meets every one of its tolerances
+    meets = (
+        summary["virtual_control_norm"] <= rule["nu_tol"]
+        and all(d[k] <= rule[k] for k in ("position_m", "velocity_mps", "quaternion", "rate_rad_s"))
+        and summary["last_cost_change"] <= rule["cost_rtol"]
+    )
+    assert summary["converged"] == meets
     for key in (
         "converged",
+        "step_test_passed",
+        "last_step",
+        "last_cost_change",
         "iterations",
         "virtual_control_norm",
         "final_position_error_m",
@@ -157,21 +172,48 @@ def test_cli_end_to_end(tmp_path):
     assert z["t"].shape == (K_FAST,) and z["r_I"].shape == (K_FAST, 3)
     assert z["q"].shape == (K_FAST, 4) and z["F_I"].shape == (K_FAST, 3)
     assert (out / "fig09_quaternion.png").exists() and (out / "scvx_convergence.png").exists()
-    main(
-        ["--out", str(tmp_path / "cap"), "--K", str(K_FAST), "--no-sensitivity", "--no-plots", "--max-iterations", "2"]
-    )
+    args = ["--K", str(K_FAST), "--no-sensitivity", "--no-plots", "--max-iterations", "2", "--stopping", "step"]
+    assert main(["--out", str(tmp_path / "cap"), *args]) == 1  # 2 iterations: not converged
     capped = json.loads((tmp_path / "cap" / "summary.json").read_text())
     assert capped["iterations"] == 2 and capped["settings"]["max_iterations"] == 2
+    assert capped["stopping_rule"]["name"] == "step" and not capped["converged"]
     with pytest.raises(ValueError, match="max_iterations"):
         main(["--out", str(tmp_path / "bad"), "--K", str(K_FAST), "--no-sensitivity", "--max-iterations", "0"])
 
 
 @pytest.mark.slow
 def test_full_K_nominal_and_13_cases(tmp_path):
-    main(["--out", str(tmp_path), "--no-plots"])
+    assert main(["--out", str(tmp_path), "--no-plots"]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert len(summary["sensitivity"]) == 13
     for e in summary["sensitivity"]:
         assert e["final_position_error_m"] <= 0.1 and e["final_velocity_error_mps"] <= 0.05
         assert e["max_constraint_violation"] <= 1e-3, e
-        assert e["converged"], e  # fails today (AoA cases): see docs/guidance.md, "Results"
+        assert e["converged"], e  # by PaperStoppingRule (docs/guidance.md, "Stopping rule")
+    assert summary["all_cases_converged"]
+
+
+def test_stopping_rule_tolerances_and_validation():
+    rule = PaperStoppingRule()
+    tol = rule.defect_tolerance()
+    assert tol.shape == (13,) and tol[0] == 1e-3 and tol[3] == 1e-5 and tol[6] == 5e-4 and tol[10] == 1e-4
+    st = rule.settings(SCvxSettings(K=K_FAST))
+    assert st.stopping == "feasibility_cost" and st.cost_rtol == rule.cost_rtol
+    with pytest.raises(ValueError, match="position_m"):
+        PaperStoppingRule(position_m=0.0)
+    with pytest.raises(ValueError, match="stopping"):
+        SCvxSettings(stopping="never")
+
+
+def test_stopping_rule_stops_where_the_rule_holds_and_not_before():
+    """The engine stops at the first accepted iterate meeting the rule; every earlier one misses it."""
+    rule = PaperStoppingRule()
+    res = SCvxSolver(PaperProblem(PaperParams(), rule), rule.settings(SCvxSettings(K=20, max_iterations=15))).solve()
+    recs = res.iterations
+    ok = [
+        r.virtual_control_norm <= rule.nu_tol and r.defect_ratio <= 1 and r.cost_change <= rule.cost_rtol for r in recs
+    ]
+    if res.converged:
+        assert ok[-1] and not any(ok[:-1])
+    else:
+        assert not any(ok)
