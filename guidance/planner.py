@@ -106,9 +106,16 @@ class ParafoilPlanner:
         constant-brake search. See the module docstring for the out-of-reach fallback; the result
         may be unusable (``Plan.usable``) when every solve failed."""
         opt = options if options is not None else PlanOptions()
+        tol = self.problem.settings.reach_tolerance
+        if warm is not None and warm.fallback == "min_landing_error":
+            # out of reach so far: the re-plan minimises the landing error again, warm-started, so
+            # the touchdown keeps moving towards the target as the wind and the state allow
+            plan = self._solve(x0, wind_N, warm, elapsed, opt, np.zeros(2), "min_error")
+            if plan.usable:
+                near = plan.planned_miss <= tol
+                return dataclasses.replace(plan, reachable=near, fallback="none" if near else "min_landing_error")
         aim = np.zeros(2) if warm is None or warm.spec is None else warm.spec.target_N
         plan = self._solve(x0, wind_N, warm, elapsed, opt, aim, "target")
-        tol = self.problem.settings.reach_tolerance
         if plan.usable and (warm is not None or plan.planned_miss <= tol):
             reachable = plan.planned_miss <= tol
             fallback = "none" if warm is None or warm.fallback == "none" else warm.fallback
@@ -149,7 +156,7 @@ class ParafoilPlanner:
         h = np.minimum(self.max_substep, self.stability_margin / np.maximum(np.maximum(rho[:-1], rho[1:]), 1e-6))
         return np.maximum(2, np.ceil(1.2 * sigma / (K - 1) / h)).astype(np.int64)
 
-    def _solve(self, x0, wind_N, warm, elapsed, opt: PlanOptions, aim, landing, guess=None) -> Plan:
+    def _solve(self, x0, wind_N, warm, elapsed, opt: PlanOptions, aim, landing, guess=None, trust=None) -> Plan:
         """One SCvx solve; ``guess``: None (warm shift or constant-brake search), "homing" (the
         turn-then-glide guess) or an (X, U, sigma) triple."""
         K = self.scvx.K
@@ -182,6 +189,7 @@ class ParafoilPlanner:
         spec = dataclasses.replace(spec, interval_substeps=per)
         self.problem.spec = spec
         tr = self.scvx.trust_region if warm is None or self.replan_trust_region is None else self.replan_trust_region
+        tr = trust or tr
         settings = dataclasses.replace(
             self.scvx,
             rk4_substeps=int(per.max()),

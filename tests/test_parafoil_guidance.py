@@ -250,3 +250,53 @@ def test_drag_margin_plans_on_a_draggier_model():
     expert.predict(obs)
     planned = expert._planner.problem.model.aero.CD0
     assert planned == pytest.approx(1.1 * env.unwrapped.model.aero.CD0)
+
+
+def _fly(env, policy, **options):
+    obs, info = env.reset(seed=0, options=options)
+    policy.reset()
+    while True:
+        obs, _, term, trunc, info = env.step(policy.predict(obs)[0])
+        if term or trunc:
+            return term, info
+
+
+def test_far_start_flies_to_touchdown_and_reports_the_fallback():
+    """From 424 m out the target is out of reach: no exception, a touchdown, the minimum-landing-error
+    fallback reported, and a miss no larger than the homing law's (it glides as far as homing)."""
+    from agents.homing import HomingPolicy
+
+    env = gym.make("TitanParafoil-v0", wind="none")
+    expert = SCvxExpert(env)
+    term, info = _fly(env, expert, r0=[300.0, 300.0, 183.0])
+    stats = expert.last_episode_stats
+    assert term
+    assert stats["target_reachable"] is False
+    assert stats["fell_back_to_min_landing_error"] and stats["min_landing_error_plans"] >= 1
+    assert stats["fallback_law_steps"] >= 0 and isinstance(stats["fallback_law_used"], bool)
+    _, homing = _fly(env, HomingPolicy(env), r0=[300.0, 300.0, 183.0])
+    assert info["miss_distance"] <= homing["miss_distance"] + 1.0
+
+
+def test_the_homing_law_flies_when_no_plan_is_usable(caplog):
+    env = gym.make("TitanParafoil-v0", wind="none")
+    expert = SCvxExpert(env)
+    obs, _ = env.reset(seed=0)
+    expert.reset()
+    expert._get_planner().plan = lambda *a, **k: (_ for _ in ()).throw(RuntimeError("solver exploded"))
+    with caplog.at_level(logging.WARNING, logger="agents.expert"):
+        for _ in range(40):
+            obs, _, term, trunc, _ = env.step(expert.predict(obs)[0])
+    stats = expert.last_episode_stats
+    assert stats["fallback_law_used"] and stats["fallback_law_steps"] == 40
+    assert stats["plan_failures"] >= 2  # the first plan and its retry after one re-plan interval
+    assert "the homing law flies" in caplog.text
+
+
+@pytest.mark.parametrize("east", [3.0, 6.0])
+def test_strong_steady_winds_do_not_raise(east):
+    from titan_env.core.wind import ConstantWind
+
+    env = gym.make("TitanParafoil-v0", wind=ConstantWind((east, 0.0, 0.0)))
+    term, info = _fly(env, SCvxExpert(env))
+    assert term and np.isfinite(info["miss_distance"])
