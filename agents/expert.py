@@ -152,7 +152,9 @@ class SCvxExpert:
     [s]; ``target_reachable`` (False once a plan of the episode found the target out of reach),
     ``min_landing_error_plans`` and ``fell_back_to_min_landing_error`` (plans flown to the best
     reachable point, ``guidance.planner``); ``fallback_law_steps`` and ``fallback_law_used``
-    (control steps flown by the homing law, ``agents.homing``, because no usable plan existed).
+    (control steps flown by the homing law, ``agents.homing``, because no usable plan existed);
+    ``first_plan``: the episode's first plan (``converged`` by its SCvx test, ``usable``,
+    ``iterations``, ``wall_s`` including any fallback solves, ``solver_s`` of the flown solve).
     Keyword ``overrides`` replace fields of ``settings`` (``ExpertSettings``), so that
     ``load_policy("expert", env, replan_interval=None)`` plans once per episode.
     """
@@ -244,6 +246,15 @@ class SCvxExpert:
         ep.stats["plans"] += 1
         ep.stats["planner_time"] += dt
         ep.stats["planner_time_max_s"] = max(ep.stats["planner_time_max_s"], dt)
+        if ep.stats["plans"] == 1:
+            res = plan.result if plan is not None else None
+            ep.stats["first_plan"] = {
+                "converged": bool(res is not None and res.converged),
+                "usable": bool(ok),
+                "iterations": len(res.iterations) if res is not None else 0,
+                "wall_s": dt,
+                "solver_s": res.solver_time_s if res is not None else 0.0,
+            }
         if not ok:
             ep.stats["plan_failures"] += 1
             if ep.plan is not None:

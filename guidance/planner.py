@@ -116,13 +116,36 @@ class ParafoilPlanner:
                 return dataclasses.replace(plan, reachable=near, fallback="none" if near else "min_landing_error")
         aim = np.zeros(2) if warm is None or warm.spec is None else warm.spec.target_N
         plan = self._solve(x0, wind_N, warm, elapsed, opt, aim, "target")
-        if plan.usable and (warm is not None or plan.planned_miss <= tol):
-            reachable = plan.planned_miss <= tol
-            fallback = "none" if warm is None or warm.fallback == "none" else warm.fallback
-            return dataclasses.replace(plan, reachable=reachable, fallback=fallback)
+        if plan.usable and plan.planned_miss <= tol:
+            return dataclasses.replace(plan, reachable=True, fallback="none")
         if not opt.fallback:
-            return dataclasses.replace(plan, reachable=plan.usable and plan.planned_miss <= tol)
-        return self._best_reachable(x0, wind_N, opt, plan)
+            return dataclasses.replace(plan, reachable=False)
+        if warm is None:
+            return self._best_reachable(x0, wind_N, opt, plan)
+        return self._replan_out_of_reach(x0, wind_N, warm, elapsed, opt, aim, plan)
+
+    def _replan_out_of_reach(self, x0, wind_N, warm: Plan, elapsed, opt: PlanOptions, aim, plan: Plan) -> Plan:
+        """A warm re-plan that cannot reach its aim point: the warm start is a local optimum of a
+        flight planned in another wind, so a fresh plan from the constant-brake search (tightened as
+        a re-plan) may reach it, or the cold fallback chain (``_best_reachable``) from there; failing
+        those, the warm minimum-landing-error plan. The usable plan
+        with the touchdown nearest the target is flown."""
+        tol = self.problem.settings.reach_tolerance
+        fresh_opt = PlanOptions(first_replan=0.0)
+        fresh = self._solve(x0, wind_N, None, 0.0, fresh_opt, aim, "target")
+        if fresh.usable and fresh.planned_miss <= tol:
+            return dataclasses.replace(fresh, reachable=True, fallback="none")
+        chain = self._best_reachable(x0, wind_N, fresh_opt, fresh)  # as a cold plan would
+        if chain.usable and chain.reachable:
+            return chain
+        least = self._solve(x0, wind_N, warm, elapsed, opt, np.zeros(2), "min_error")
+        tagged = [(plan, "none"), (fresh, "none"), (chain, chain.fallback), (least, "min_landing_error")]
+        usable = [(p, f) for p, f in tagged if p.usable]
+        if not usable:
+            return dataclasses.replace(plan, reachable=False)
+        best, fallback = min(usable, key=lambda pf: pf[0].planned_miss)
+        near = best.planned_miss <= tol
+        return dataclasses.replace(best, reachable=near, fallback="none" if near else fallback)
 
     def _best_reachable(self, x0, wind_N, opt: PlanOptions, first: Plan) -> Plan:
         """The minimum-landing-error plan, then the full problem aimed at its touchdown point."""

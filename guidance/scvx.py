@@ -335,6 +335,28 @@ class SCvxSolver:
         nu_norm = float(np.sum(np.abs(sub.nu.value))) / st.w_v
         return _Candidate(Xn, Un, sn, nu_norm, step, float(sub.cost.value))
 
+    def _damped(self, run: _Run, ref: _Iterate, cand: _Candidate, data) -> tuple | None:
+        """A step whose end the dynamics cannot propagate (non-finite, e.g. a quaternion far from
+        unit norm) is not a failure of the problem but of the trust region: the adaptive variant
+        rejects it (its radius shrinks: a candidate with an infinite merit), the penalised one backs
+        off along it, halving up to six times, to the first point that propagates. The damped
+        iterate is no subproblem solution, so its ||nu||_1 is recorded as NaN and it cannot be the
+        converged one. None: nothing propagates."""
+        st = run.settings
+        for alpha in 0.5 ** np.arange(1, 7):
+            if st.trust_region == "adaptive":
+                break
+            X = ref.X + alpha * (cand.X - ref.X)
+            U = ref.U + alpha * (cand.U - ref.U)
+            sigma = ref.sigma + alpha * (cand.sigma - ref.sigma)
+            dn = self._discretize(st, X, U, sigma)
+            if self._finite(dn):
+                return _Candidate(X, U, sigma, math.nan, alpha * cand.step, self._cost_of(X, U, sigma, data)), dn
+        if st.trust_region == "adaptive" and run.eta > st.eta_min:
+            run.eta = max(run.eta / st.shrink, st.eta_min)
+            return _Candidate(ref.X, ref.U, ref.sigma, math.nan, 0.0, ref.cost), ref.d
+        return None
+
     def _ratio_test(self, run: _Run, ref: _Iterate, cand: _Candidate, dn: Discretization, data) -> tuple:
         """Adaptive trust region: (accepted, ratio) and the radius updated in ``run``."""
         st = run.settings
@@ -385,12 +407,18 @@ class SCvxSolver:
             logger.warning("SCvx: iteration %d subproblem solved inaccurately", it)
         cand = self._candidate(st, sub, ref_vals, ref.sigma)
         dn = self._discretize(st, cand.X, cand.U, cand.sigma)
+        rejected = False
         if not self._finite(dn):
-            msg = f"non-finite discretization of the iteration-{it} solution"
-            self._fail(run, it, msg, cand.cost, cand.nu_norm, cand.step, tr_value, cvx_status, stime, t_it)
-            return None
-        ratio, accepted = None, True
-        if st.trust_region == "adaptive":
+            damped = self._damped(run, ref, cand, data_vals)
+            if damped is None:
+                msg = f"non-finite discretization of the iteration-{it} solution"
+                self._fail(run, it, msg, cand.cost, cand.nu_norm, cand.step, tr_value, cvx_status, stime, t_it)
+                return None
+            cand, dn = damped
+            rejected = st.trust_region == "adaptive"
+            logger.info("SCvx: iteration %d step left the dynamics' domain; damped to %.3g", it, cand.step)
+        ratio, accepted = None, not rejected
+        if st.trust_region == "adaptive" and not rejected:
             accepted, ratio = self._ratio_test(run, ref, cand, dn, data_vals)
         change = abs(cand.cost - ref.cost) / max(abs(ref.cost), 1e-12) if math.isfinite(ref.cost) else nan
         rec = IterationRecord(

@@ -265,3 +265,41 @@ def test_settings_validation_names_the_field(field, value):
 def test_settings_defaults_are_table_3():
     s = SCvxSettings()
     assert (s.K, s.w_v, s.w_delta, s.nu_tol, s.delta_tol, s.max_iterations) == (70, 1e5, 1e-3, 1e-9, 1e-3, 10)
+
+
+class DomainProblem(LinearProblem):
+    """x' = u + u^3 on u < 1.1 and undefined (NaN) beyond; reach x(1) = 1.2 (u = 0.76). The
+    linearised model at u = 0 asks for u = 1.2, where the dynamics cannot be propagated."""
+
+    n_x, n_u = 1, 1
+
+    def __init__(self):
+        self.t_f = 1.0
+
+    def dynamics(self, X, U):
+        return np.where(U < 1.1, U + U**3, np.nan)
+
+    def jacobians(self, X, U):
+        N = X.shape[0]
+        return np.zeros((N, 1, 1)), np.where(U < 1.1, 1.0 + 3.0 * U**2, np.nan)[:, :, None]
+
+    def scaling(self):
+        return Scaling(np.ones(1), np.zeros(1), np.ones(1), np.zeros(1))
+
+    def initial_guess(self, K):
+        return np.zeros((K, 1)), np.zeros((K, 1)), self.t_f
+
+    def constraints(self, x, u, sigma, data):
+        return [x[0] == 0.0]
+
+    def cost(self, x, u, sigma, data):
+        return 10.0 * cp.square(x[x.shape[0] - 1, 0] - 1.2) + 1e-3 * cp.sum_squares(u)
+
+
+def test_a_step_the_dynamics_cannot_propagate_is_damped_not_fatal():
+    # (its optimum puts one node's u at the domain's edge, so more iterations would keep damping)
+    res = SCvxSolver(DomainProblem(), SCvxSettings(K=6, max_iterations=3)).solve()
+    assert res.status is not SolveStatus.FAILED, res.message
+    assert np.all(np.isfinite(res.X)) and np.all(res.U < 1.1)
+    assert np.isnan(res.iterations[0].virtual_control_norm)  # the first step was damped
+    assert res.X[-1, 0] > 0.8  # and it still made progress towards x(1) = 1.2
