@@ -25,7 +25,7 @@ import numpy as np
 
 from titan_env.core.dynamics import Model
 
-from .parafoil import ParafoilGuidanceSettings, ParafoilProblem, Plan, SolveSpec
+from .parafoil import ParafoilGuidanceSettings, ParafoilProblem, Plan, SolveSpec, propagate
 from .scvx import TRUST_REGIONS, SCvxSettings, SCvxSolver
 
 logger = logging.getLogger(__name__)
@@ -108,12 +108,7 @@ class ParafoilPlanner:
         opt = options if options is not None else PlanOptions()
         tol = self.problem.settings.reach_tolerance
         if warm is not None and warm.fallback == "min_landing_error":
-            # out of reach so far: the re-plan minimises the landing error again, warm-started, so
-            # the touchdown keeps moving towards the target as the wind and the state allow
-            plan = self._solve(x0, wind_N, warm, elapsed, opt, np.zeros(2), "min_error")
-            if plan.usable:
-                near = plan.planned_miss <= tol
-                return dataclasses.replace(plan, reachable=near, fallback="none" if near else "min_landing_error")
+            return self._replan_fallback(x0, wind_N, warm, elapsed, opt)
         aim = np.zeros(2) if warm is None or warm.spec is None else warm.spec.target_N
         plan = self._solve(x0, wind_N, warm, elapsed, opt, aim, "target")
         if plan.usable and plan.planned_miss <= tol:
@@ -124,6 +119,22 @@ class ParafoilPlanner:
             return self._best_reachable(x0, wind_N, opt, plan)
         return self._replan_out_of_reach(x0, wind_N, warm, elapsed, opt, aim, plan)
 
+    def _replan_fallback(self, x0, wind_N, warm: Plan, elapsed, opt: PlanOptions) -> Plan:
+        """A re-plan of a flight that is flying to its best reachable point: the full problem aimed
+        at the target again (the wind may have made it reachable) and the warm minimum-landing-error
+        problem; the usable plan with the touchdown nearest the target is flown."""
+        tol = self.problem.settings.reach_tolerance
+        full = self._solve(x0, wind_N, warm, elapsed, opt, np.zeros(2), "target")
+        if full.usable and self._flown_miss(full) <= tol:
+            return dataclasses.replace(full, reachable=True, fallback="none")
+        least = self._solve(x0, wind_N, warm, elapsed, opt, np.zeros(2), "min_error")
+        usable = [p for p in (least, full) if p.usable]
+        if not usable:
+            return dataclasses.replace(least, reachable=False)
+        best = min(usable, key=self._flown_miss)
+        near = self._flown_miss(best) <= tol
+        return dataclasses.replace(best, reachable=near, fallback="none" if near else "min_landing_error")
+
     def _replan_out_of_reach(self, x0, wind_N, warm: Plan, elapsed, opt: PlanOptions, aim, plan: Plan) -> Plan:
         """A warm re-plan that cannot reach its aim point: the warm start is a local optimum of a
         flight planned in another wind, so a fresh plan from the constant-brake search (tightened as
@@ -133,7 +144,7 @@ class ParafoilPlanner:
         tol = self.problem.settings.reach_tolerance
         fresh_opt = PlanOptions(first_replan=0.0)
         fresh = self._solve(x0, wind_N, None, 0.0, fresh_opt, aim, "target")
-        if fresh.usable and fresh.planned_miss <= tol:
+        if fresh.usable and self._flown_miss(fresh) <= tol:
             return dataclasses.replace(fresh, reachable=True, fallback="none")
         chain = self._best_reachable(x0, wind_N, fresh_opt, fresh)  # as a cold plan would
         if chain.usable and chain.reachable:
@@ -143,8 +154,8 @@ class ParafoilPlanner:
         usable = [(p, f) for p, f in tagged if p.usable]
         if not usable:
             return dataclasses.replace(plan, reachable=False)
-        best, fallback = min(usable, key=lambda pf: pf[0].planned_miss)
-        near = best.planned_miss <= tol
+        best, fallback = min(usable, key=lambda pf: self._flown_miss(pf[0]))
+        near = self._flown_miss(best) <= tol
         return dataclasses.replace(best, reachable=near, fallback="none" if near else fallback)
 
     def _best_reachable(self, x0, wind_N, opt: PlanOptions, first: Plan) -> Plan:
@@ -167,9 +178,17 @@ class ParafoilPlanner:
             aim, fallback = best.X[-1, 0:2].copy(), "min_landing_error"
         warm = (best.X, best.U, best.result.sigma)
         plan = self._solve(x0, wind_N, None, 0.0, cold, aim, "target", guess=warm)
-        if not plan.usable or np.hypot(*(plan.X[-1, 0:2] - aim)) > tol:
+        if not plan.usable or self._flown_miss(plan) > self._flown_miss(best):
             plan = dataclasses.replace(best, spec=dataclasses.replace(best.spec, target_N=best.X[-1, 0:2].copy()))
-        return dataclasses.replace(plan, reachable=plan.planned_miss <= tol, fallback=fallback)
+        near = self._flown_miss(plan) <= tol
+        return dataclasses.replace(plan, reachable=near, fallback="none" if near else fallback)
+
+    def _flown_miss(self, plan: Plan) -> float:
+        """Where the plan's commands land flown open loop from its start in its wind [m from the
+        target]: what the fallback choices compare, since an unconverged plan's own last node may
+        lie metres from where its commands lead."""
+        _, X = propagate(self.problem.model, plan.spec.x0, plan, plan.spec.wind_N)
+        return float(np.hypot(*X[-1, 0:2]))
 
     def _interval_substeps(self, X: np.ndarray, U: np.ndarray, sigma: float, K: int) -> np.ndarray:
         """RK4 substeps of each interval from the guess's fastest mode at its two nodes and the node
