@@ -154,7 +154,7 @@ class SCvxExpert:
     reachable point, ``guidance.planner``); ``fallback_law_steps`` and ``fallback_law_used``
     (control steps flown by the homing law, ``agents.homing``, because no usable plan existed);
     ``first_plan``: the episode's first plan (``converged`` by its SCvx test, ``usable``,
-    ``iterations``, ``wall_s`` including any fallback solves, ``solver_s`` of the flown solve).
+    ``iterations``, ``wall_s`` and ``solver_s`` [s] over its ``solves``, fallback solves included).
     Keyword ``overrides`` replace fields of ``settings`` (``ExpertSettings``), so that
     ``load_policy("expert", env, replan_interval=None)`` plans once per episode.
     """
@@ -253,7 +253,8 @@ class SCvxExpert:
                 "usable": bool(ok),
                 "iterations": len(res.iterations) if res is not None else 0,
                 "wall_s": dt,
-                "solver_s": res.solver_time_s if res is not None else 0.0,
+                "solver_s": plan.solver_time_total_s if plan is not None else 0.0,
+                "solves": plan.solves if plan is not None else 0,
             }
         if not ok:
             ep.stats["plan_failures"] += 1

@@ -31,7 +31,7 @@ from titan_env.scenarios import full_grid
 
 
 def _summary(label: str, rows: list[tuple]) -> str:
-    conv, reach, its, walls, solver = zip(*rows)
+    conv, reach, its, walls, solver, solves = zip(*rows)
     ratios = [w / max(s, 1e-9) for w, s in zip(walls[1:], solver[1:])] or [float("nan")]
     w = np.array(walls[1:] or [float("nan")])
     n = len(rows)
@@ -39,7 +39,8 @@ def _summary(label: str, rows: list[tuple]) -> str:
         f"{label}: {sum(conv)}/{n} converged ({100 * sum(conv) / n:.0f} %), {sum(reach)}/{n} reachable "
         f"({100 * sum(reach) / n:.0f} %), iterations median {statistics.median(its):.0f} max {max(its)}, "
         f"wall median {np.median(w):.3f} s p90 {np.percentile(w, 90):.3f} s max {w.max():.3f} s, "
-        f"wall/solver median {statistics.median(ratios):.2f} max {max(ratios):.2f}"
+        f"wall/solver median {statistics.median(ratios):.2f} max {max(ratios):.2f} (all the plan's solves), "
+        f"plans needing more than one solve {sum(k > 1 for k in solves)}"
     )
 
 
@@ -49,7 +50,7 @@ def _plan(planner, env, options, first_replan) -> tuple:
     plan = planner.plan(obs_to_state(obs), np.zeros(3), options=PlanOptions(first_replan=first_replan))
     wall = time.perf_counter() - t0
     r = plan.result
-    return (r.converged, plan.reachable, len(r.iterations), wall, r.solver_time_s)
+    return (r.converged, plan.reachable, len(r.iterations), wall, plan.solver_time_total_s, plan.solves)
 
 
 def run_grid(first_replan: float | None) -> str:

@@ -244,6 +244,15 @@ class ParafoilProblem:
         )
         return Discretization(A=A, Bm=Bm, Bp=Bp, S=S, w=w, x_prop=x_prop)
 
+    def defect_tolerance(self) -> np.ndarray:
+        """(15,) the largest per-interval nonlinear defect of each state that counts as dynamically
+        feasible (the engine's "feasibility_cost" stopping rule; docs/guidance.md, "Parafoil
+        stopping rule"): position 2 cm (19 intervals: at most 38 cm, under the 1 m bar), velocity
+        2e-4 m/s (persisting over an 80 s flight: 1.6 cm per interval), quaternion 2e-5 (a heading
+        error of 4e-5 rad over a 700 m track: 2.8 cm), body rates 1e-3 rad/s and brakes 1e-3 (both
+        decay within a second: roll subsidence, the 0.3 s brake lag)."""
+        return np.repeat([0.02, 2e-4, 2e-5, 1e-3, 1e-3], [3, 3, 4, 3, 2])
+
     def scaling(self) -> Scaling:
         x_scale = np.array([50.0] * 3 + [5.0] * 3 + [1.0] * 4 + [0.2] * 3 + [1.0] * 2)
         return Scaling(
@@ -424,7 +433,8 @@ class Plan:
     U (K, 2) (first-order hold between nodes), and the SCvx result; ``spec`` and ``substeps``:
     what it was solved with; ``reachable``: whether its touchdown lies within
     ``reach_tolerance`` of the target; ``fallback``: "none", or "min_landing_error" when it flies
-    to the best reachable point instead (``ParafoilPlanner.plan``)."""
+    to the best reachable point instead (``ParafoilPlanner.plan``); ``solves`` and
+    ``solver_time_total_s``: the SCvx solves the planner ran for it and their Clarabel time."""
 
     t: np.ndarray
     X: np.ndarray
@@ -434,6 +444,8 @@ class Plan:
     substeps: int = 8
     reachable: bool = True
     fallback: str = "none"
+    solves: int = 1
+    solver_time_total_s: float = 0.0
 
     @property
     def usable(self) -> bool:

@@ -26,7 +26,7 @@ import numpy as np
 from titan_env.core.dynamics import Model
 
 from .parafoil import ParafoilGuidanceSettings, ParafoilProblem, Plan, SolveSpec, propagate
-from .scvx import TRUST_REGIONS, SCvxSettings, SCvxSolver
+from .scvx import TRUST_REGIONS, SCvxResult, SCvxSettings, SCvxSolver, SolveStatus
 
 logger = logging.getLogger(__name__)
 
@@ -75,6 +75,13 @@ class ParafoilPlanner:
     #: |lambda| ~ 20 1/s at the paper's fast start and ~ 9 1/s in the trim glide.
     stability_margin = 2.0
     max_substep = 0.5
+    #: adaptive-trust-region iterations a cold plan gets after its SCvx cap (0: none; ``_polish``)
+    polish_iterations = 5
+    #: cold plans stop by feasibility and stationarity (``SCvxSettings.stopping``): defects within
+    #: ``ParafoilProblem.defect_tolerance()`` and the cost settled to ``cold_cost_rtol`` relative
+    #: (the cost is in metres of miss, w_miss = 1 /m, and ~0.05-1 on a reachable plan: <= 1 mm)
+    cold_stopping = "feasibility_cost"
+    cold_cost_rtol = 1e-3
 
     def __init__(
         self,
@@ -92,6 +99,7 @@ class ParafoilPlanner:
         self.problem = ParafoilProblem(model, None, None, settings)
         self.scvx = scvx or SCvxSettings(K=20, max_iterations=10, build="parametric")
         self.solver = SCvxSolver(self.problem, self.scvx)
+        self._results: list = []  # the SCvx results of the current plan() call
 
     def plan(
         self,
@@ -106,6 +114,12 @@ class ParafoilPlanner:
         constant-brake search. See the module docstring for the out-of-reach fallback; the result
         may be unusable (``Plan.usable``) when every solve failed."""
         opt = options if options is not None else PlanOptions()
+        self._results: list = []
+        plan = self._plan(x0, wind_N, warm, elapsed, opt)
+        total = sum(r.solver_time_s for r in self._results)
+        return dataclasses.replace(plan, solves=len(self._results), solver_time_total_s=total)
+
+    def _plan(self, x0, wind_N, warm: Plan | None, elapsed: float, opt: PlanOptions) -> Plan:
         tol = self.problem.settings.reach_tolerance
         if warm is not None and warm.fallback == "min_landing_error":
             return self._replan_fallback(x0, wind_N, warm, elapsed, opt)
@@ -183,6 +197,24 @@ class ParafoilPlanner:
         near = self._flown_miss(plan) <= tol
         return dataclasses.replace(plan, reachable=near, fallback="none" if near else fallback)
 
+    def _polish(self, result: SCvxResult, settings: SCvxSettings) -> SCvxResult:
+        """A cold plan that used up its iterations continues from its last iterate with the
+        re-plans' adaptive trust region for ``polish_iterations`` more: the penalised variant's
+        steps chatter where the adaptive radius settles (docs/guidance.md, "Cold plans"). The
+        polished result is kept when it converged, or when it is usable and the first was not."""
+        st = dataclasses.replace(settings, trust_region="adaptive", max_iterations=self.polish_iterations)
+        polished = self.solver.solve((result.X, result.U, result.sigma), settings=st)
+        self._results.append(polished)
+        nu = [r.iterations[-1].virtual_control_norm if r.iterations else math.inf for r in (result, polished)]
+        if polished.converged or (nu[1] < 1e-6 and not nu[0] < 1e-6):
+            return dataclasses.replace(
+                polished,
+                iterations=result.iterations + polished.iterations,
+                wall_time_s=result.wall_time_s + polished.wall_time_s,
+                solver_time_s=result.solver_time_s + polished.solver_time_s,
+            )
+        return result
+
     def _flown_miss(self, plan: Plan) -> float:
         """Where the plan's commands land flown open loop from its start in its wind [m from the
         target]: what the fallback choices compare, since an unconverged plan's own last node may
@@ -238,6 +270,11 @@ class ParafoilPlanner:
             max_iterations=opt.max_iterations or self.scvx.max_iterations,
             trust_region=tr,
         )
+        if warm is None:
+            settings = dataclasses.replace(settings, stopping=self.cold_stopping, cost_rtol=self.cold_cost_rtol)
         result = self.solver.solve((X, U, sigma), settings=settings)
+        self._results.append(result)
+        if warm is None and self.polish_iterations and result.status is SolveStatus.MAX_ITERATIONS:
+            result = self._polish(result, settings)
         t = np.linspace(0.0, result.sigma, K)
         return Plan(t=t, X=result.X, U=np.clip(result.U, 0.0, 1.0), result=result, spec=spec, substeps=int(per.max()))
