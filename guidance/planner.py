@@ -75,8 +75,10 @@ class ParafoilPlanner:
     #: |lambda| ~ 20 1/s at the paper's fast start and ~ 9 1/s in the trim glide.
     stability_margin = 2.0
     max_substep = 0.5
-    #: adaptive-trust-region iterations a cold plan gets after its SCvx cap (0: none; ``_polish``)
-    polish_iterations = 5
+    #: iterations a cold plan gets after its SCvx cap (0: none), and their trust-region weight
+    #: (``_polish``)
+    polish_iterations = 10
+    polish_w_delta = 0.1
     #: cold plans stop by feasibility and stationarity (``SCvxSettings.stopping``): defects within
     #: ``ParafoilProblem.defect_tolerance()`` and the cost settled to ``cold_cost_rtol`` relative
     #: (the cost is in metres of miss, w_miss = 1 /m, and ~0.05-1 on a reachable plan: <= 1 mm)
@@ -198,11 +200,14 @@ class ParafoilPlanner:
         return dataclasses.replace(plan, reachable=near, fallback="none" if near else fallback)
 
     def _polish(self, result: SCvxResult, settings: SCvxSettings) -> SCvxResult:
-        """A cold plan that used up its iterations continues from its last iterate with the
-        re-plans' adaptive trust region for ``polish_iterations`` more: the penalised variant's
-        steps chatter where the adaptive radius settles (docs/guidance.md, "Cold plans"). The
-        polished result is kept when it converged, or when it is usable and the first was not."""
-        st = dataclasses.replace(settings, trust_region="adaptive", max_iterations=self.polish_iterations)
+        """A cold plan that used up its iterations continues from its last iterate for
+        ``polish_iterations`` more with the penalised trust region's weight raised to
+        ``polish_w_delta``: Table 3's w_Delta = 1e-3 lets the steps chatter between brake profiles
+        (docs/guidance.md, "Cold plans"); the heavier weight is a smaller trust region. The polished
+        result is kept when it converged, or when it is usable and the first was not."""
+        st = dataclasses.replace(
+            settings, trust_region="penalized", w_delta=self.polish_w_delta, max_iterations=self.polish_iterations
+        )
         polished = self.solver.solve((result.X, result.U, result.sigma), settings=st)
         self._results.append(polished)
         nu = [r.iterations[-1].virtual_control_norm if r.iterations else math.inf for r in (result, polished)]
