@@ -214,19 +214,154 @@ class _BadWind:
 
 
 @pytest.mark.parametrize(
-    ("value", "error", "match"),
-    [
-        (np.zeros(2), ValueError, r"env 1: the wind model .* allowed: a finite \(3,\) ENU"),
-        (np.array([np.nan, 0.0, 0.0]), ValueError, "env 1: the wind model"),
-        (np.array([1e300, 0.0, 0.0]), titan_env.NumericalError, "env 1: non-finite state"),
-    ],
+    "value",
+    [np.zeros(2), np.zeros(4), None, (np.nan, 0.0, 0.0), (0.1, 0.0, 1j), ("1", "0", "0"), np.zeros((3, 1))],
 )
-def test_bad_user_winds_name_the_env(value, error, match):
+def test_bad_user_wind_samples_are_the_single_envs_error_naming_the_env(value):
+    """The single env's wind_sample check (tests/test_reliability.py), with the env index in front."""
     vec = gym.make_vec(ENV_ID, num_envs=2)
     vec.reset(seed=0, options=[None, {"wind": _BadWind(value)}])
-    with pytest.raises(error, match=match):
+    with pytest.raises(ValueError, match=r"(?s)^env 1: wind .*velocity\(t=.*allowed: a finite real 3-vector"):
         for _ in range(10):
             vec.step(np.zeros((2, 2)))
+
+
+def test_good_user_wind_samples_of_other_types_are_accepted():
+    for value in ((0.3, 0.0, 0.0), [0, 0, 0], np.array([0.2, 0.1, 0.0], np.float32)):
+        vec = gym.make_vec(ENV_ID, num_envs=2)
+        vec.reset(seed=0, options=[None, {"wind": _BadWind(value)}])
+        for _ in range(5):
+            vec.step(np.zeros((2, 2)))
+
+
+class StepWind:
+    """Still air until 1 s, then ``value`` ENU [m/s] (a wind that drives the flight out of the envelope)."""
+
+    def __init__(self, value):
+        self.value = np.array(value, dtype=float)
+
+    def reset(self, rng):
+        pass
+
+    def velocity(self, t, r_enu):
+        return np.zeros(3) if t < 1.0 else self.value
+
+
+def _poke(index, value):
+    """Set state entries of the episode just reset (fault injection: a state no wind reaches)."""
+
+    def poke(x):
+        x[index] = value
+
+    return poke
+
+
+def _divergence(err: Exception) -> str:
+    """'<problem> at t = <time> s' of a NumericalError message."""
+    text = str(err)
+    return text[text.index("diverged: ") + len("diverged: ") : text.index(" s after")]
+
+
+DIVERGENCES = {  # case: (options of the diverging env, fault injected after reset, the problem)
+    "non-finite": ({"wind": StepWind([200.0, 0.0, 200.0])}, None, "a non-finite state"),
+    "false-ground": ({"wind": StepWind([0.0, 0.0, -200.0])}, None, "a false ground crossing"),
+    "zero-division": ({"wind": StepWind([0.0, 0.0, -1e4])}, None, "zero airspeed"),
+    "zero-airspeed": ({"wind": "none"}, _poke(slice(3, 6), 0.0), "zero airspeed"),
+    "outside-bounds": ({"wind": "none"}, _poke(0, 2e5), "outside the observation bounds"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(DIVERGENCES))
+@pytest.mark.parametrize("parallel", [False, True])
+def test_divergence_is_the_single_envs_numerical_error_naming_the_env(case, parallel):
+    """The single env's divergence checks run per row: the same problem at the same time, never a touchdown."""
+    options, poke, problem = DIVERGENCES[case]
+    single = gym.make(ENV_ID, **options)
+    single.reset(seed=1)
+    if poke is not None:
+        poke(single.unwrapped._x)
+    with pytest.raises(titan_env.NumericalError, match=problem) as expected:
+        for _ in range(200):
+            single.step(np.zeros(2))
+    vec = gym.make_vec(ENV_ID, num_envs=3, parallel=parallel).unwrapped
+    vec.reset(seed=0, options=[None, options, None])
+    if poke is not None:
+        poke(vec._x[1])
+    with pytest.raises(titan_env.NumericalError, match=r"^env 1: the integration diverged: ") as got:
+        for _ in range(200):
+            vec.step(np.zeros((3, 2)))
+    assert _divergence(got.value) == _divergence(expected.value)
+    vec.reset(seed=0)  # and a full reset starts over
+    assert np.isfinite(vec.step(np.zeros((3, 2)))[0]).all()
+
+
+def test_a_batch_stopped_by_an_error_steps_again_only_after_a_full_reset():
+    vec = gym.make_vec(ENV_ID, num_envs=2, autoreset_mode=AutoresetMode.DISABLED, **SHORT)
+    vec.reset(seed=3, options=[None, {"wind": StepWind([200.0, 0.0, 200.0])}])
+    with pytest.raises(titan_env.NumericalError, match="env 1"):
+        for _ in range(200):
+            vec.step(np.zeros((2, 2)))
+    with pytest.raises(RuntimeError, match=r"reset\(\) \(of all envs\)"):
+        vec.step(np.zeros((2, 2)))
+    vec.reset(options={"reset_mask": np.array([False, True])})
+    with pytest.raises(RuntimeError, match="mid-step"):  # env 0 was stepped without its bookkeeping
+        vec.step(np.zeros((2, 2)))
+    with pytest.raises(ValueError, match=r"^env 1: .*r0_scale"):  # a reset that raises stops it too
+        vec.reset(seed=3, options=[None, {"r0_scale": -1.0}])
+    with pytest.raises(RuntimeError, match="mid-step"):
+        vec.step(np.zeros((2, 2)))
+    obs, _ = vec.reset(seed=3)
+    fresh = gym.make_vec(ENV_ID, num_envs=2, autoreset_mode=AutoresetMode.DISABLED, **SHORT)
+    np.testing.assert_array_equal(obs, fresh.reset(seed=3)[0])
+    np.testing.assert_array_equal(vec.step(np.zeros((2, 2)))[0], fresh.step(np.zeros((2, 2)))[0])
+
+
+BAD_ACTIONS = [  # test_reliability.py's refused single actions, as batches of 3, and malformed batches
+    np.array([[0.5 + 1j, 0.0]] * 3),
+    [["0.5", "0.1"]] * 3,
+    "ab",
+    {"left": 0.0, "right": 0.0},
+    None,
+    [[True, False]] * 3,
+    np.ones((3, 2), dtype=bool),
+    [[0.1, None]] * 3,
+    [[0.0, 0.0], [0.0], [0.0, 0.0]],  # ragged
+    np.zeros((3, 2, 1)),
+    np.zeros(6),
+    np.zeros((3, 2), dtype=object),
+    np.array([[0.0, np.inf], [0.0, 0.0], [0.0, 0.0]], dtype=np.float32),
+]
+
+
+@pytest.mark.parametrize("actions", BAD_ACTIONS, ids=range(len(BAD_ACTIONS)))
+def test_malformed_action_batches_are_refused_before_any_state_changes(actions):
+    vec = gym.make_vec(ENV_ID, num_envs=3).unwrapped
+    vec.reset(seed=0)
+    states, times = vec.states, vec.times
+    with pytest.raises(ValueError, match=r"^actions .*allowed: (\(3, 2\)|finite)"):
+        vec.step(actions)
+    np.testing.assert_array_equal(vec.states, states)
+    np.testing.assert_array_equal(vec.times, times)
+    vec.step(np.zeros((3, 2), dtype=np.int64))  # integers are real numbers; the batch steps on
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({"v0": [100.0, 0.0, -100.0]}, r"^env 1: v0 .*envelope"),
+        ({"r0": [2e5, 0.0, 100.0]}, r"^env 1: r0 .*envelope"),
+        ({"v0_scale": 100.0}, r"^env 1: .*envelope"),
+        ({"wind": StepWind([0.0, 0.0, 0.0]), "v0": [0.0, 0.0, 0.0]}, r"^env 1: .*airspeed"),
+    ],
+)
+def test_starts_outside_the_envelope_are_refused_naming_the_env(options, match):
+    """The per-env resets enforce the single env's start envelope (titan_env.start)."""
+    vec = gym.make_vec(ENV_ID, num_envs=3)
+    with pytest.raises(ValueError, match=match):
+        vec.reset(seed=0, options=[None, options, None])
+    with pytest.raises(ValueError, match="envelope|airspeed"):  # at make (position, speed) or reset (airspeed)
+        gym.make_vec(ENV_ID, num_envs=3, **options).reset(seed=0)
+    vec.reset(seed=0)  # the envelope's inside still works
 
 
 def test_construction_errors():

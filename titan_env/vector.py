@@ -47,8 +47,15 @@ a ``VecEnv`` with all of them.
   whose episode ends within the k steps stops there. The same as ``titan_env.wrappers.DecisionInterval``
   around a single env (bit for bit). The reported reward and the episode return keep their meaning.
 * Wind objects (``wind=`` a model instance) are deep-copied per env so the envs stay independent.
-* A non-finite state raises ``NumericalError`` naming the env (the batch is then mid-step: reset
-  it); rendering is not supported (use a single env).
+* The single env's reliability rules, per env: actions must be an (N, 2) array of finite real
+  numbers (else ``ValueError``; strings, complex numbers, booleans, dicts, None are refused; values
+  outside [-1, 1] are clipped); starts outside the envelope (``titan_env.start``) raise the single
+  env's ``ValueError`` from ``reset``, prefixed with ``env i:``; a wind model object's samples go
+  through ``titan_env.core.wind.wind_sample`` (``ValueError`` naming the env); divergence (a
+  non-finite state, a state outside the observation bounds, a ground crossing the root-find cannot
+  confirm, a division by zero in the serial kernel) raises ``NumericalError`` naming the env instead
+  of reporting a touchdown. After an error inside ``step`` or ``reset`` the batch is mid-step, and
+  ``step`` raises ``RuntimeError`` until a ``reset()`` of all envs. Rendering is not supported.
 * ``states`` (N, 15) and ``times`` (N,) give the internal states and episode times; ``envs`` are
   the per-env single envs that do the resets (do not step them).
 """
@@ -63,11 +70,12 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .core.batch import BatchKernel
+from .core.batch import FALSE_GROUND, PROBLEMS, BatchKernel
 from .core.dynamics import N_PARAMS
-from .core.layout import OBS_WIND, STATE_DIM
-from .core.wind import ConstantWind, NoWind, TitanWind
-from .env import NumericalError, TitanParafoilEnv
+from .core.frames import ned_to_enu
+from .core.layout import OBS_BASE_DIM, OBS_WIND, R_N, STATE_DIM
+from .core.wind import ConstantWind, NoWind, TitanWind, wind_sample
+from .env import TOUCHDOWN_TOLERANCE, NumericalError, TitanParafoilEnv
 
 #: With ``parallel=None``, from this many envs on the env times its threaded kernel against the serial one.
 PARALLEL_MIN_ENVS = 8
@@ -149,7 +157,9 @@ class TitanParafoilVectorEnv(VectorEnv):
         self._p, self._dt, self._nsub = z((n, N_PARAMS)), z(n), z(n, dtype=np.int64)
         self._weights, self._wu, self._max_time, self._sigma = z((n, 3)), z(n), z(n), z(n)
         self._el, self._r_step = z(n), z(n)
-        self._touched, self._trunc, self._finite = z(n, dtype=np.bool_), z(n, dtype=np.bool_), z(n, dtype=np.bool_)
+        self._touched, self._trunc, self._status = z(n, dtype=np.bool_), z(n, dtype=np.bool_), z(n, dtype=np.int64)
+        space = self.single_observation_space
+        self._bounds = np.stack([space.low[:OBS_BASE_DIM], space.high[:OBS_BASE_DIM]]).astype(np.float64)
         self._kind, self._titan = z(n, dtype=np.int64), z(n, dtype=np.bool_)
         self._all_rows = np.arange(n)
         self._pos, self._vel = z((n, 3)), z((n, 3))
@@ -174,6 +184,7 @@ class TitanParafoilVectorEnv(VectorEnv):
         self._orng: list = [None] * n
         self._ended = z(n, dtype=np.bool_)
         self._started = False
+        self._stopped: str | None = None  # why stepping is refused until a full reset (an error mid-batch)
         self._any_generic = False
         self._wmin = 0  # a lower bound on the noise rows left to every Titan wind (refill at 0)
 
@@ -181,7 +192,10 @@ class TitanParafoilVectorEnv(VectorEnv):
 
     def _reset_env(self, i: int, seed, options) -> dict:
         env = self.envs[i]
-        obs, info = env.reset(seed=seed, options=_copy_winds(options))
+        try:
+            obs, info = env.reset(seed=seed, options=_copy_winds(options))
+        except ValueError as err:
+            raise ValueError(f"env {i}: {err}") from err
         self._load(i, env, obs)
         return info
 
@@ -201,6 +215,7 @@ class TitanParafoilVectorEnv(VectorEnv):
         self._max_time[i] = cfg.max_time
         self._obs[i] = obs
         self._ended[i] = False
+        self._status[i] = 0
         wind = env.wind_model
         self._kind[i] = kind = _wind_kind(wind)
         self._titan[i] = kind == _TITAN
@@ -241,29 +256,45 @@ class TitanParafoilVectorEnv(VectorEnv):
         if not self._started and not mask.all():
             raise ValueError("options['reset_mask'] needs a first reset of all envs")
         infos: dict = {}
+        stopped, self._stopped = self._stopped, "a reset() that raised"
         for i in np.flatnonzero(mask):
             infos = self._add_info(infos, self._reset_env(i, seeds[i], per_env[i]), i)
         self._started = True
+        self._stopped = None if mask.all() else stopped  # a partial reset cannot repair a broken batch
         return self._obs.copy(), infos
 
     # -- step ------------------------------------------------------------------------------------
 
     def _actions(self, actions) -> np.ndarray:
-        a = np.asarray(actions)
-        if a.dtype.kind not in "fiu":
-            raise ValueError(f"actions have dtype {a.dtype}; allowed: real numbers, shape ({self.num_envs}, 2)")
-        a = a.astype(np.float64)
-        if a.shape != (self.num_envs, 2):
-            raise ValueError(f"actions have shape {a.shape}; allowed: ({self.num_envs}, 2) = [left, right] per env")
-        if not np.isfinite(a).all():
-            rows = np.flatnonzero(~np.isfinite(a).all(axis=1)).tolist()
+        """The actions as a contiguous float64 (N, 2) array; ValueError unless N x 2 finite real numbers
+        (the single env's rules: strings, complex numbers, booleans, dicts, None are refused)."""
+        n = self.num_envs
+        if type(actions) is np.ndarray and actions.dtype.kind == "f":
+            a = actions
+        else:
+            try:
+                a = None if isinstance(actions, (str, bytes, dict)) else np.asarray(actions)
+            except (TypeError, ValueError):  # ragged sequences
+                a = None
+            if a is None or a.dtype.kind not in "iuf":
+                what = type(actions).__name__ + ("" if a is None else f", dtype {a.dtype}")
+                raise ValueError(f"actions ({what}) are not an array of real numbers; allowed: ({n}, 2) real numbers")
+        if a.shape != (n, 2):
+            raise ValueError(f"actions have shape {a.shape}; allowed: ({n}, 2) = [left, right] per env")
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        finite = np.isfinite(a)
+        if not finite.all():
+            rows = np.flatnonzero(~finite.all(axis=1)).tolist()
             raise ValueError(f"actions of envs {rows} contain NaN or inf; allowed: finite values in [-1, 1]")
-        return np.ascontiguousarray(a)
+        return a
 
     def step(self, actions):
         if not self._started:
             raise RuntimeError("call reset() before step()")
+        if self._stopped is not None:
+            raise RuntimeError(f"the batch was left mid-step by {self._stopped}; call reset() (of all envs) first")
         a = self._actions(actions)
+        self._stopped = "a step() that raised"  # until this step completes
         ended = self._ended.copy()
         any_ended = bool(ended.any())
         if any_ended and self.autoreset_mode == AutoresetMode.DISABLED:
@@ -300,6 +331,7 @@ class TitanParafoilVectorEnv(VectorEnv):
         elif self.autoreset_mode == AutoresetMode.SAME_STEP:
             infos = self._same_step_reset(infos, finals, touched | truncated)
             self._ended[:] = False
+        self._stopped = None
         return self._obs.copy(), reward, touched, truncated, infos
 
     def _substep(self, a: np.ndarray, rows: np.ndarray, reward: np.ndarray, finals: dict):
@@ -309,13 +341,19 @@ class TitanParafoilVectorEnv(VectorEnv):
         if self._wmin <= 0:  # some Titan wind may have used its last noise row: refill those
             self._refill_gust_noise()
         self._wmin -= 1
-        n_touched, n_truncated, n_bad = self._kernel(
-            rows, self._x, a, self._wind, self._p, self._dt, self._nsub, self._obs, self._t, self._effort,
-            self._wu, self._max_time, self._titan, self._ws,
-            self._r_step, self._touched, self._trunc, self._finite, self._el, self._pos, self._vel,
-        )  # fmt: skip
+        try:
+            n_touched, n_truncated, n_bad = self._kernel(
+                rows, self._x, a, self._wind, self._p, self._dt, self._nsub, self._obs, self._t, self._effort,
+                self._wu, self._max_time, self._titan, self._ws, self._bounds, TOUCHDOWN_TOLERANCE,
+                self._r_step, self._touched, self._trunc, self._status, self._el, self._pos, self._vel,
+            )  # fmt: skip
+        except (ZeroDivisionError, SystemError) as err:  # a row's control_step raised (its status says so)
+            # the threaded kernel cannot pass it on: numba reports a SystemError with the division as context
+            if not isinstance(err, ZeroDivisionError) and not isinstance(err.__context__, ZeroDivisionError):
+                raise
+            n_bad = 1
         if n_bad:
-            self._raise_numerical(int(rows[~self._finite[rows]][0]), a)
+            self._raise_numerical(int(rows[self._status[rows] != 0][0]), a)
         all_rows = rows.size == self.num_envs
         touched = truncated = None
         if n_touched:
@@ -349,23 +387,26 @@ class TitanParafoilVectorEnv(VectorEnv):
         return mask
 
     def _raise_numerical(self, i: int, a: np.ndarray):
+        """Env i diverged in this control step: the single env's NumericalError, naming the env."""
+        problem = PROBLEMS[self._status[i]]
+        if self._status[i] == FALSE_GROUND:  # the position the kernel wrote for the diverged row
+            problem += f" (altitude {self._pos[i, 2]:.4g} m)"
         raise NumericalError(
-            f"env {i}: non-finite state at t = {self._t[i] + self._el[i]:.3f} s after action {a[i].tolist()} "
-            f"from state {self._x[i].tolist()} with wind {self._wind[i].tolist()}"
+            f"env {i}: the integration diverged: {problem} at t = {self._t[i] + self._el[i]:.3f} s "
+            f"after action {a[i].tolist()} from state {self._x[i].tolist()} with wind {self._wind[i].tolist()} "
+            "(ENU). The flight left the envelope the fixed-step RK4 follows (titan_env.start: airspeed * "
+            "dt/substeps <= 1 m at surface density); use more integrator.substeps or a gentler wind"
         )
 
     def _update_generic_winds(self, rows: np.ndarray) -> None:
         """The next step's wind of the stepped envs still flying whose wind model is Python (not Titan,
-        none or constant): through the model's own ``velocity``."""
+        none or constant): through the model's own ``velocity``, checked by ``wind_sample``."""
         for i in rows[(self._kind[rows] == _GENERIC) & ~self._touched[rows]]:
-            x = self._x[i]
-            w = self.envs[i].wind_model.velocity(float(self._t[i]), np.array([x[1], x[0], -x[2]]))
-            w = np.asarray(w, dtype=float)
-            if w.shape != (3,) or not np.isfinite(w).all():
-                raise ValueError(
-                    f"env {i}: the wind model {self.envs[i].wind_model!r} returned {w!r}; allowed: a finite (3,) ENU"
-                )
-            self._wind[i] = w
+            model = self.envs[i].wind_model
+            try:
+                self._wind[i] = wind_sample(model, float(self._t[i]), ned_to_enu(self._x[i, R_N]))
+            except ValueError as err:
+                raise ValueError(f"env {i}: {err}") from err
 
     def _observe_wind(self, rows: np.ndarray) -> None:
         """Entries 15-16 of the observation of the stepped envs: the horizontal wind plus the estimate noise."""

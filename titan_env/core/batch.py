@@ -17,9 +17,20 @@ packed model parameters, ``DT`` (N,) control steps [s], ``NSUB`` (N,) substeps, 
 weights, ``MAXT`` (N,) time limits [s], ``TITAN`` (N,) bool, ``WS`` the Titan wind state tuple
 (GUST (N, 3), WT (N,) time of the last wind call, NOISE (N, B, 3) pre-drawn white noise, K (N,)
 next noise row, MEAN, SIN, COS (N,), STD (N, 3), PAR (N, 4) = gust_time, reference_height,
-roughness, depth). Outputs per stepped row: ``R`` step reward without the touchdown terms,
-``TOUCHED``, ``TRUNC``, ``FINITE`` flags, ``EL`` elapsed time [s], ``POS`` / ``VEL`` (N, 3) the
-info's ENU position (altitude 0 at touchdown) and velocity. A non-finite row is left as it was.
+roughness, depth), ``BOUNDS`` (2, 15) the observation space's low and high of the first 15
+entries, ``TOL`` the touchdown tolerance [m] (|altitude| of a confirmed touchdown). Outputs per
+stepped row: ``R`` step reward without the touchdown terms, ``TOUCHED``, ``TRUNC`` flags,
+``STATUS`` (``OK`` or the divergence, an index of ``PROBLEMS``), ``EL`` elapsed time [s],
+``POS`` / ``VEL`` (N, 3) the info's ENU position (altitude 0 at touchdown) and velocity.
+
+Divergence: the single env's checks (``TitanParafoilEnv._advance``) per row, in its order: a division
+by zero in the aerodynamics (the serial kernel raises ``ZeroDivisionError`` out of ``control_step``
+as the single env does, leaving that row's ``STATUS`` at ``ZERO_DIVISION``, the rows before it
+stepped and the rows after it not; the threaded kernel cannot raise it from its threads: numba
+returns a ``SystemError`` whose ``__context__`` is the ``ZeroDivisionError``), a non-finite state, a touchdown with
+|altitude| > ``TOL``, observation entries outside ``BOUNDS``. A diverged row
+is left as it was (state, time, wind; its observation, ``POS`` and ``VEL`` rows hold the diverged
+state) and counted.
 """
 
 from __future__ import annotations
@@ -31,6 +42,16 @@ import time
 import numba as nb
 
 from .dynamics import control_step
+
+#: STATUS codes of a stepped row; ``PROBLEMS[code]`` describes a divergence as the single env does.
+OK, ZERO_DIVISION, NON_FINITE, FALSE_GROUND, OUTSIDE_BOUNDS = range(5)
+PROBLEMS = (
+    "",
+    "a division by zero in the aerodynamics (zero airspeed)",
+    "a non-finite state",
+    "a false ground crossing",
+    "a state outside the observation bounds",
+)
 
 
 @nb.njit(cache=True, inline="always")
@@ -54,24 +75,41 @@ def _titan_row(i, T, X, GUST, WT, NOISE, K, MEAN, SIN, COS, STD, PAR, W):
 
 
 @nb.njit(cache=True, inline="always")
-def _advance_row(i, X, A, W, P, DT, NSUB, OBS, T, EFF, WU, MAXT, TITAN, WS, R, TOUCHED, TRUNC, FINITE, EL, POS, VEL):
-    """One control step of row i; returns 1 if it touched down, 2 if truncated, 3 if non-finite."""
-    xn, el, touched, finite, eff = control_step(X[i], A[i], W[i], P[i], DT[i], NSUB[i], OBS[i])
-    EL[i] = el
-    FINITE[i] = finite
+def _divergence(i, xn, touched, finite, OBS, BOUNDS, TOL):
+    """The STATUS of row i's new state (titan_env.env's checks, in its order)."""
+    if not finite:
+        return NON_FINITE
+    if touched and abs(xn[2]) > TOL:
+        return FALSE_GROUND
+    for j in range(BOUNDS.shape[1]):
+        if not BOUNDS[0, j] <= OBS[i, j] <= BOUNDS[1, j]:
+            return OUTSIDE_BOUNDS
+    return OK
+
+
+@nb.njit(cache=True, inline="always")
+def _advance_row(
+    i, X, A, W, P, DT, NSUB, OBS, T, EFF, WU, MAXT, TITAN, WS, BOUNDS, TOL, R, TOUCHED, TRUNC, STATUS, EL, POS, VEL
+):
+    """One control step of row i; returns 1 if it touched down, 2 if truncated, 3 if diverged."""
     TOUCHED[i] = False
     TRUNC[i] = False
-    if not finite:
-        R[i] = 0.0
+    R[i] = 0.0
+    EL[i] = 0.0
+    STATUS[i] = ZERO_DIVISION  # until control_step returns (it raises ZeroDivisionError in the serial kernel)
+    xn, el, touched, finite, eff = control_step(X[i], A[i], W[i], P[i], DT[i], NSUB[i], OBS[i])
+    EL[i] = el
+    # the info's ENU position and velocity (titan_env.core.layout's ENU <-> NED permutation)
+    POS[i, 0], POS[i, 1], POS[i, 2] = xn[1], xn[0], -xn[2]
+    VEL[i, 0], VEL[i, 1], VEL[i, 2] = xn[4], xn[3], -xn[5]
+    STATUS[i] = _divergence(i, xn, touched, finite, OBS, BOUNDS, TOL)
+    if STATUS[i] != OK:
         return 3
     for j in range(xn.shape[0]):
         X[i, j] = xn[j]
     T[i] += el
     EFF[i] += eff
     R[i] = -WU[i] * eff
-    # the info's ENU position and velocity (titan_env.core.layout's ENU <-> NED permutation)
-    POS[i, 0], POS[i, 1], POS[i, 2] = xn[1], xn[0], -xn[2]
-    VEL[i, 0], VEL[i, 1], VEL[i, 2] = xn[4], xn[3], -xn[5]
     if touched:
         POS[i, 2] = 0.0  # the env reports the touchdown altitude as exactly 0
         TOUCHED[i] = True
@@ -86,14 +124,17 @@ def _advance_row(i, X, A, W, P, DT, NSUB, OBS, T, EFF, WU, MAXT, TITAN, WS, R, T
 
 
 @nb.njit(cache=True)
-def advance(rows, X, A, W, P, DT, NSUB, OBS, T, EFF, WU, MAXT, TITAN, WS, R, TOUCHED, TRUNC, FINITE, EL, POS, VEL):
+def advance(
+    rows, X, A, W, P, DT, NSUB, OBS, T, EFF, WU, MAXT, TITAN, WS, BOUNDS, TOL, R, TOUCHED, TRUNC, STATUS, EL, POS, VEL
+):
     """One control step of the given rows, serially; returns the counts (touched down, truncated,
-    non-finite). See the module docstring for the arrays."""
+    diverged). See the module docstring for the arrays."""
     n_touched = n_truncated = n_bad = 0
     for j in range(rows.shape[0]):
         c = _advance_row(
-            rows[j], X, A, W, P, DT, NSUB, OBS, T, EFF, WU, MAXT, TITAN, WS, R, TOUCHED, TRUNC, FINITE, EL, POS, VEL
-        )
+            rows[j], X, A, W, P, DT, NSUB, OBS, T, EFF, WU, MAXT, TITAN, WS, BOUNDS, TOL,
+            R, TOUCHED, TRUNC, STATUS, EL, POS, VEL,
+        )  # fmt: skip
         n_touched += 1 if c == 1 else 0
         n_truncated += 1 if c == 2 else 0
         n_bad += 1 if c == 3 else 0
@@ -102,14 +143,15 @@ def advance(rows, X, A, W, P, DT, NSUB, OBS, T, EFF, WU, MAXT, TITAN, WS, R, TOU
 
 @nb.njit(cache=True, parallel=True)
 def advance_parallel(
-    rows, X, A, W, P, DT, NSUB, OBS, T, EFF, WU, MAXT, TITAN, WS, R, TOUCHED, TRUNC, FINITE, EL, POS, VEL
+    rows, X, A, W, P, DT, NSUB, OBS, T, EFF, WU, MAXT, TITAN, WS, BOUNDS, TOL, R, TOUCHED, TRUNC, STATUS, EL, POS, VEL
 ):
     """``advance`` with the rows spread over numba's threads (``prange``)."""
     n_touched = n_truncated = n_bad = 0
     for j in nb.prange(rows.shape[0]):
         c = _advance_row(
-            rows[j], X, A, W, P, DT, NSUB, OBS, T, EFF, WU, MAXT, TITAN, WS, R, TOUCHED, TRUNC, FINITE, EL, POS, VEL
-        )
+            rows[j], X, A, W, P, DT, NSUB, OBS, T, EFF, WU, MAXT, TITAN, WS, BOUNDS, TOL,
+            R, TOUCHED, TRUNC, STATUS, EL, POS, VEL,
+        )  # fmt: skip
         n_touched += 1 if c == 1 else 0
         n_truncated += 1 if c == 2 else 0
         n_bad += 1 if c == 3 else 0
