@@ -295,24 +295,28 @@ def test_divergence_is_the_single_envs_numerical_error_naming_the_env(case, para
     assert np.isfinite(vec.step(np.zeros((3, 2)))[0]).all()
 
 
-def test_a_batch_stopped_by_an_error_steps_again_only_after_a_full_reset():
+def test_envs_left_by_an_error_must_be_reset_before_the_batch_steps_again():
     vec = gym.make_vec(ENV_ID, num_envs=2, autoreset_mode=AutoresetMode.DISABLED, **SHORT)
     vec.reset(seed=3, options=[None, {"wind": StepWind([200.0, 0.0, 200.0])}])
     with pytest.raises(titan_env.NumericalError, match="env 1"):
         for _ in range(200):
             vec.step(np.zeros((2, 2)))
-    with pytest.raises(RuntimeError, match=r"reset\(\) \(of all envs\)"):
+    with pytest.raises(RuntimeError, match=r"envs \[0, 1\] were left mid-step"):
         vec.step(np.zeros((2, 2)))
     vec.reset(options={"reset_mask": np.array([False, True])})
-    with pytest.raises(RuntimeError, match="mid-step"):  # env 0 was stepped without its bookkeeping
-        vec.step(np.zeros((2, 2)))
-    with pytest.raises(ValueError, match=r"^env 1: .*r0_scale"):  # a reset that raises stops it too
-        vec.reset(seed=3, options=[None, {"r0_scale": -1.0}])
-    with pytest.raises(RuntimeError, match="mid-step"):
+    with pytest.raises(RuntimeError, match=r"envs \[0\] were left"):  # env 0 was stepped without its bookkeeping
         vec.step(np.zeros((2, 2)))
     obs, _ = vec.reset(seed=3)
     fresh = gym.make_vec(ENV_ID, num_envs=2, autoreset_mode=AutoresetMode.DISABLED, **SHORT)
     np.testing.assert_array_equal(obs, fresh.reset(seed=3)[0])
+    np.testing.assert_array_equal(vec.step(np.zeros((2, 2)))[0], fresh.step(np.zeros((2, 2)))[0])
+    # a reset that raises leaves that env without an episode until it is reset
+    with pytest.raises(ValueError, match=r"^env 1: .*envelope"):
+        vec.reset(options={"reset_mask": np.array([False, True]), "v0": [100.0, 0.0, -100.0]})
+    with pytest.raises(RuntimeError, match=r"envs \[1\] were left mid-step or mid-reset"):
+        vec.step(np.zeros((2, 2)))
+    vec.reset(seed=4, options={"reset_mask": np.array([False, True])})
+    fresh.reset(seed=4, options={"reset_mask": np.array([False, True])})
     np.testing.assert_array_equal(vec.step(np.zeros((2, 2)))[0], fresh.step(np.zeros((2, 2)))[0])
 
 

@@ -54,8 +54,9 @@ a ``VecEnv`` with all of them.
   through ``titan_env.core.wind.wind_sample`` (``ValueError`` naming the env); divergence (a
   non-finite state, a state outside the observation bounds, a ground crossing the root-find cannot
   confirm, a division by zero in the serial kernel) raises ``NumericalError`` naming the env instead
-  of reporting a touchdown. After an error inside ``step`` or ``reset`` the batch is mid-step, and
-  ``step`` raises ``RuntimeError`` until a ``reset()`` of all envs. Rendering is not supported.
+  of reporting a touchdown. After an error inside ``step`` every env is mid-step, after one in
+  ``reset`` the env whose reset raised has no episode: ``step`` raises ``RuntimeError`` until those
+  envs are reset (``reset()``, or ``reset_mask``). Rendering is not supported.
 * ``states`` (N, 15) and ``times`` (N,) give the internal states and episode times; ``envs`` are
   the per-env single envs that do the resets (do not step them).
 """
@@ -184,7 +185,7 @@ class TitanParafoilVectorEnv(VectorEnv):
         self._orng: list = [None] * n
         self._ended = z(n, dtype=np.bool_)
         self._started = False
-        self._stopped: str | None = None  # why stepping is refused until a full reset (an error mid-batch)
+        self._broken = z(n, dtype=np.bool_)  # envs left mid-step or mid-reset by an error: step refuses
         self._any_generic = False
         self._wmin = 0  # a lower bound on the noise rows left to every Titan wind (refill at 0)
 
@@ -256,11 +257,11 @@ class TitanParafoilVectorEnv(VectorEnv):
         if not self._started and not mask.all():
             raise ValueError("options['reset_mask'] needs a first reset of all envs")
         infos: dict = {}
-        stopped, self._stopped = self._stopped, "a reset() that raised"
         for i in np.flatnonzero(mask):
+            self._broken[i] = True  # until its reset returns
             infos = self._add_info(infos, self._reset_env(i, seeds[i], per_env[i]), i)
+            self._broken[i] = False
         self._started = True
-        self._stopped = None if mask.all() else stopped  # a partial reset cannot repair a broken batch
         return self._obs.copy(), infos
 
     # -- step ------------------------------------------------------------------------------------
@@ -291,18 +292,27 @@ class TitanParafoilVectorEnv(VectorEnv):
     def step(self, actions):
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        if self._stopped is not None:
-            raise RuntimeError(f"the batch was left mid-step by {self._stopped}; call reset() (of all envs) first")
+        if self._broken.any():
+            raise RuntimeError(
+                f"envs {np.flatnonzero(self._broken).tolist()} were left mid-step or mid-reset by an error; "
+                "reset them first: reset(), or reset(options={'reset_mask': mask})"
+            )
         a = self._actions(actions)
-        self._stopped = "a step() that raised"  # until this step completes
         ended = self._ended.copy()
-        any_ended = bool(ended.any())
-        if any_ended and self.autoreset_mode == AutoresetMode.DISABLED:
+        if ended.any() and self.autoreset_mode == AutoresetMode.DISABLED:
             raise RuntimeError(
                 f"envs {np.flatnonzero(ended).tolist()} have ended; reset them first with "
                 "reset(options={'reset_mask': mask}) (autoreset_mode is DISABLED)"
             )
+        try:
+            return self._step(a, ended)
+        except BaseException:  # the batch is mid-step: every env needs a reset
+            self._broken[:] = True
+            raise
+
+    def _step(self, a: np.ndarray, ended: np.ndarray):
         n = self.num_envs
+        any_ended = bool(ended.any())
         reward = np.zeros(n)
         touched, truncated = np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.bool_)
         finals: dict = {}
@@ -331,7 +341,6 @@ class TitanParafoilVectorEnv(VectorEnv):
         elif self.autoreset_mode == AutoresetMode.SAME_STEP:
             infos = self._same_step_reset(infos, finals, touched | truncated)
             self._ended[:] = False
-        self._stopped = None
         return self._obs.copy(), reward, touched, truncated, infos
 
     def _substep(self, a: np.ndarray, rows: np.ndarray, reward: np.ndarray, finals: dict):
