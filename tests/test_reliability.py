@@ -279,6 +279,16 @@ def test_bounded_fuzz_finds_no_fault():
     assert sum(faults.values()) == 0, faults
 
 
+def test_bounded_vector_fuzz_finds_no_fault():
+    """benchmarks/fuzz.py --vector briefly: per-env random starts, actions and malformed batches."""
+    fuzz = _load_fuzz()
+    counts = fuzz.fuzz_vector(steps=3000, seed=11, num_envs=6)
+    assert counts["steps"] >= 2900 and counts["episodes"] > 10, counts
+    assert counts["refused_starts"] > 0 and counts["refused_actions"] > 0 and counts["touchdowns"] > 0, counts
+    faults = {k: v for k, v in counts.items() if k.startswith("fault")}
+    assert sum(faults.values()) == 0, faults
+
+
 # -- issue 10 item 4: the first run announces the compilation ----------------------------------
 
 TOY_KERNEL = """
