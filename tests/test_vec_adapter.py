@@ -50,6 +50,24 @@ def test_adapter_refuses_next_step_autoreset():
         SB3VecEnv(gym.make_vec(ENV_ID, num_envs=2))
 
 
+def test_malformed_action_batches_are_a_clear_value_error_through_the_adapter():
+    """Through VecMonitor, the adapter and the feature and shaping wrappers; the batch steps on afterwards."""
+    venv = make_native_vec_env(2, features=True, shaping_gamma=0.99, **KW)
+    venv.seed(0)
+    venv.reset()
+    bad = [
+        (np.array([[0.0, 0.0], [np.nan, 0.0]], dtype=np.float32), r"actions of envs \[1\] contain NaN or inf; allowed"),
+        (np.full((2, 2), np.inf), r"actions of envs \[0, 1\] contain NaN or inf; allowed"),
+        (np.zeros((3, 2), dtype=np.float32), r"shape \(3, 2\); allowed: \(2, 2\)"),
+        (np.array([["a", "b"]] * 2), r"not an array of real numbers; allowed: \(2, 2\)"),
+    ]
+    for actions, match in bad:
+        with pytest.raises(ValueError, match=match):
+            venv.step(actions)
+    obs, reward, dones, infos = venv.step(np.zeros((2, 2), dtype=np.float32))
+    assert np.isfinite(obs).all() and np.isfinite(reward).all() and len(infos) == 2
+
+
 def test_ppo_learns_on_the_native_vec_env_with_vecnormalize_callbacks_and_evaluation(tmp_path):
     options = {"decision_interval": 5, "features": True, "shaping_gamma": 0.99, "start": "random", **KW}
     venv = VecNormalize(make_native_vec_env(4, **options), gamma=0.99)
