@@ -317,7 +317,10 @@ class SCvxSolver:
             tol_gap_abs=st.solver_tol, tol_gap_rel=st.solver_tol, tol_feas=st.solver_tol, max_iter=st.solver_max_iter
         )
         try:
-            sub.problem.solve(solver=cp.CLARABEL, **opts)
+            # warm_start=False: cvxpy's default (True) hands Clarabel the previous solve's solver to
+            # update in place, which makes a solve depend on the solves before it (an expert's episode
+            # on the episodes flown before it); a fresh solver per solve is reproducible
+            sub.problem.solve(solver=cp.CLARABEL, warm_start=False, **opts)
             status = str(sub.problem.status)
         except cp.SolverError as exc:
             status = f"solver_error: {exc}"

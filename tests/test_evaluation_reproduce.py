@@ -62,12 +62,6 @@ def test_committed_row_is_reproduced_exactly(root, folder, wind, policy, r0, v0,
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="the expert carries state from one episode to the next (in the planner, beyond the policy "
-    "object): the same task gives another row after other episodes, so pool workers' rows depend on "
-    "the scheduling; remove this mark when it is fixed",
-)
 def test_an_expert_row_does_not_depend_on_the_episodes_flown_before():
     if "expert" not in agents.available_policies():
         pytest.skip("policy 'expert' is not registered")
