@@ -4,11 +4,15 @@
         --seeds 3 --workers 2 --out runs/eval
     python evaluate.py --policies expert,runs/ppo_20260101-120000/best --out runs/eval_mine
     python evaluate.py --report-only runs/eval
+    python evaluate.py --policies expert,homing,expert-true-model --dispersions titan --out runs/eval_disp
 
 Without --policies, the registered policies that load are evaluated and the others skipped with a
 warning; an explicit --policies list refuses to start if any of them is missing. A --policies item
 that is not a registered name is a trained-agent directory (a train.py run directory, its best/,
 or models/<name>/), labelled by the directory's name (``<run>/best`` for a best/ directory).
+--dispersions PRESET flies every policy twice on the same cells and seeds: on the exact model
+into OUT/exact_model/, then on models drawn per episode seed (the env's ``dispersions``) into OUT,
+whose report adds the dispersion study (agents/evaluation/dispersion.py).
 Interrupted (Ctrl-C, SIGTERM, SIGKILL), the same command resumes. See agents/evaluation/.
 """
 
@@ -23,14 +27,16 @@ import sys
 from agents.evaluation import (
     BACKENDS,
     DEFAULT_POLICIES,
+    DISPERSION_PRESETS,
     GRIDS,
     WINDS,
     EvalConfig,
     build_report,
     check_policies,
     resolve_policies,
-    run_evaluation,
+    run_study,
 )
+from agents.evaluation.dispersion import exact_model_config
 from titan_env.core.warmup import ensure_compiled
 
 
@@ -57,6 +63,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     )
     p.add_argument("--grid", default="paper", help=f"one of {', '.join(GRIDS)} (default: paper)")
     p.add_argument("--wind", default="titan", help=f"one of {', '.join(WINDS)} (default: titan)")
+    p.add_argument(
+        "--dispersions",
+        default="none",
+        help=f"model dispersions preset, one of {', '.join(DISPERSION_PRESETS)}; other than none, the exact-model "
+        "run goes to OUT/exact_model and the dispersion study to OUT (default: none)",
+    )
     p.add_argument("--seeds", type=_positive_int("seeds"), default=3, help="seeds per cell (default: 3)")
     p.add_argument("--workers", type=_positive_int("workers"), default=None, help="processes (default: all cores)")
     p.add_argument("--backend", default="local", help=f"one of {', '.join(BACKENDS)} (default: local)")
@@ -93,6 +105,7 @@ class _Progress:
         from tqdm import tqdm
 
         if "total" in event:
+            self.close()  # a dispersion study runs twice: the exact-model run, then the dispersed one
             for line in event.get("dropped", ()):
                 print(f"dropped {line}; that episode is flown again", file=sys.stderr)
             self.total, self.done = event["total"], event["done"]
@@ -105,6 +118,7 @@ class _Progress:
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
+            self.bar = None
 
 
 def _print_summary(summary: dict, out: str, policies) -> None:
@@ -150,6 +164,7 @@ def main(argv=None) -> int:
             base_seed=args.base_seed,
             out=args.out,
             command=command,
+            dispersions=args.dispersions,
             **extra,
         )
     except ValueError as exc:
@@ -163,7 +178,7 @@ def _run(config: EvalConfig, args) -> int:
     progress = _Progress(args.no_progress)
     old_term = signal.signal(signal.SIGTERM, _interrupt)  # SIGTERM ends the run as Ctrl-C does
     try:
-        run_evaluation(config, progress=progress, report=False)
+        run_study(config, progress=progress, report=False)
         summary = build_report(config.out)
     except ValueError as exc:
         progress.close()
@@ -179,6 +194,8 @@ def _run(config: EvalConfig, args) -> int:
     finally:
         signal.signal(signal.SIGTERM, old_term)
     progress.close()
+    if config.dispersions != "none":
+        print(f"exact model: {exact_model_config(config).out}/report.md")
     _print_summary(summary, config.out, config.policies)
     print(f"report: {config.out}/report.md")
     return 0

@@ -28,6 +28,10 @@ register_policy(
     "expert-true-wind",
     lambda env, **kw: __import__("agents.expert", fromlist=["TrueWindExpert"]).TrueWindExpert(env, **kw),
 )
+register_policy(
+    "expert-true-model",
+    lambda env, **kw: __import__("agents.bounds", fromlist=["TrueModelExpert"]).TrueModelExpert(env, **kw),
+)
 register_policy("ppo", lambda env, **kw: load_ppo(env, **kw))
 register_policy("residual", lambda env, **kw: load_residual(env, **kw))
 

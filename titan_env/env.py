@@ -11,6 +11,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from . import dispersions as disp
 from .core.dynamics import control_step
 from .core.frames import ned_to_enu
 from .core.layout import (
@@ -114,6 +115,7 @@ class EnvConfig:
     reward: RewardWeights = field(default_factory=RewardWeights)
     max_time: float = 200.0
     wind_estimate_noise: float | None = None
+    dispersions: Any = "none"
 
     def __post_init__(self) -> None:
         check_range(self, "r0_scale", 0.0, 100.0, lo_open=True)
@@ -137,6 +139,7 @@ class EnvConfig:
         object.__setattr__(self, "v0", vec3_or_none(self.v0, "v0", "m/s"))
         check_start_envelope(self)
         make_wind(self.wind)  # validates the name or the object
+        disp.resolve(self.dispersions)  # validates the preset name or the Dispersions
 
     @classmethod
     def from_kwargs(cls, base: EnvConfig | None = None, **kwargs) -> EnvConfig:
@@ -235,17 +238,20 @@ class TitanParafoilEnv(gym.Env):
     ``miss_distance`` [m] (horizontal), ``touchdown_speed`` [m/s], ``control_effort``
     (integral of delta_s^2 + delta_a^2 dt [s]), ``wind_enu`` (3,) [m/s] and
     ``upwind_heading_error`` [rad] (angle between the ground track and the upwind direction;
-    NaN in still air).
+    NaN in still air). At reset also ``dispersion``: {parameter: multiplier} of the model dispersions.
 
     ## Options
     Keywords of ``gym.make`` and of ``reset(options=...)``: the fields of ``EnvConfig``
     (``wind`` = "none" | "constant" | "shear" | "titan" | a wind model object, ``r0_scale``,
     ``v0_scale``, ``r0``, ``v0``, ``start``, ``vehicle``, ``aero``, ``atmosphere``, ``integrator``,
-    ``reward``, ``max_time``, ``wind_estimate_noise``). ``options`` is None or a dict (per-episode
-    values; they do not persist). Unknown names, values of the wrong type (strings for numbers,
-    complex numbers, vectors of the wrong shape) or out of range raise ``ValueError``. A wind model
-    object needs ``reset(rng)`` and ``velocity(t, r_enu)``; each velocity it returns must be a
-    finite real 3-vector [m/s] ENU, else ``step``/``reset`` raise ``ValueError`` naming the model.
+    ``reward``, ``max_time``, ``wind_estimate_noise``, ``dispersions`` = "none" | "titan" | a ``Dispersions``:
+    per-episode multipliers of the aero coefficients, mass, inertia, canopy area, density and wind drawn
+    after the start and wind, docs/model.md "Dispersions"; the simulator flies ``true_model``, not ``model``).
+    ``options`` is None or a dict (per-episode values; they do not persist). Unknown names, values of
+    the wrong type (strings for numbers, complex numbers, vectors of the wrong shape) or out of range
+    raise ``ValueError``. A wind model object needs ``reset(rng)`` and ``velocity(t, r_enu)``; each
+    velocity it returns must be a finite real 3-vector [m/s] ENU, else ``step``/``reset`` raise
+    ``ValueError`` naming the model.
 
     ## Version history
     * v0: initial release.
@@ -255,6 +261,8 @@ class TitanParafoilEnv(gym.Env):
       multiplies the user's scales (it used to ignore r0_scale/v0_scale). Every accepted
       configuration gives the same episodes as before, except ``start="random"`` with r0_scale or
       v0_scale != 1.
+    * v0, dispersions (issue 14): ``dispersions``, ``info["dispersion"]``, ``true_model``. With
+      ``dispersions="none"`` (the default) every episode is the same as before, bit for bit.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
@@ -295,6 +303,8 @@ class TitanParafoilEnv(gym.Env):
         self._nsub = cfg.integrator.substeps
         self._wind: WindModel = make_wind(cfg.wind) if isinstance(cfg.wind, str) else cfg.wind
         self._w = cfg.reward
+        self.true_model = model  # the model the simulator flies; reset() replaces it when dispersed
+        self._spreads, self._dispersion = disp.resolve(cfg.dispersions), disp.nominal_multipliers()
 
     def _episode_config(self, options) -> EnvConfig:
         if options is None:
@@ -323,6 +333,10 @@ class TitanParafoilEnv(gym.Env):
         wind_seed, noise_seed = rng.integers(0, 2**63 - 1, size=2)
         self._wind.reset(np.random.default_rng(int(wind_seed)))
         self._noise_rng = np.random.default_rng(int(noise_seed))
+        if self._spreads.active:  # one more draw, after the others: the start and wind stay the same seed's
+            self._nav_rng = rng = np.random.default_rng(int(rng.integers(0, 2**63 - 1)))
+            self._dispersion, self.true_model, self._wind = disp.episode(self._spreads, self.model, self._wind, rng)
+            self._p = self.true_model.p
         self._cur_wind = wind_sample(self._wind, 0.0, r0)
         check_start_airspeed(cfg, v0, self._cur_wind)
         self._t = 0.0
@@ -331,7 +345,7 @@ class TitanParafoilEnv(gym.Env):
         self._x = x
         if self.render_mode is not None:
             self._history = [(0.0, x.copy())]
-        return self._obs(), self._info()
+        return self._obs(), self._info() | {"dispersion": dict(self._dispersion)}
 
     def step(self, action):
         if self._x is None:
@@ -358,6 +372,8 @@ class TitanParafoilEnv(gym.Env):
             info.update(self._touchdown_info(miss, speed))
         if self._episode.wind_estimate_noise is not None:
             obs[OBS_WIND] = self._wind_estimate()
+        if self._spreads.navigation_noise:
+            disp.add_navigation_noise(obs, self._spreads, self._nav_rng)
         truncated = (not touched) and self._t >= self._episode.max_time - 1e-9
         self._ended = "terminated" if touched else ("truncated" if truncated else None)
         if self.render_mode is not None:
@@ -419,9 +435,12 @@ class TitanParafoilEnv(gym.Env):
 
     def _obs(self) -> np.ndarray:
         base = state_to_obs(self._x)
-        if self._episode.wind_estimate_noise is None:
-            return base.astype(np.float32)
-        return np.concatenate([base, self._wind_estimate()]).astype(np.float32)
+        if self._episode.wind_estimate_noise is not None:
+            base = np.concatenate([base, self._wind_estimate()])
+        obs = base.astype(np.float32)
+        if self._spreads.navigation_noise:
+            disp.add_navigation_noise(obs, self._spreads, self._nav_rng)
+        return obs
 
     def _wind_estimate(self) -> np.ndarray:
         return self._cur_wind[:2] + self._episode.wind_estimate_noise * self._noise_rng.standard_normal(2)

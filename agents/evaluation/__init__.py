@@ -17,6 +17,7 @@ Modules, one job each (imports run down this list, never back up):
 ``results``    ``results.csv`` and ``trajectories.npz``: atomic rows, validated reading, repair
 ``statistics`` miss statistics, ``scipy.stats.bootstrap`` CIs (BCa; paired on the differences)
 ``plots``      the figures
+``dispersion`` the dispersion study: exact-model twin run, paired comparison, rank correlations
 ``report``     ``summary.json`` and ``report.md`` (``build_report``)
 ``runner``     one episode, the process-pool and Ray backends, ``run_evaluation`` (resume)
 ============== ==================================================================================
@@ -25,6 +26,7 @@ Modules, one job each (imports run down this list, never back up):
 from .config import (
     BACKENDS,
     DEFAULT_POLICIES,
+    DISPERSION_PRESETS,
     GRIDS,
     REFERENCE_POLICY,
     RESULT_FIELDS,
@@ -39,6 +41,7 @@ from .config import (
     resolve_policies,
     trajectory_cells,
 )
+from .dispersion import run_study
 from .report import build_report, render_markdown
 from .results import (
     COLUMNS,
@@ -59,6 +62,7 @@ __all__ = [
     "COLUMNS",
     "DEFAULT_POLICIES",
     "DETERMINISTIC_COLUMNS",
+    "DISPERSION_PRESETS",
     "GRIDS",
     "KEY",
     "REFERENCE_POLICY",
@@ -88,6 +92,7 @@ __all__ = [
     "resolve_policies",
     "run_episode",
     "run_evaluation",
+    "run_study",
     "scan_results",
     "sort_results",
     "summarize",

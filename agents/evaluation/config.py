@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from titan_env.core.wind import WIND_NAMES
+from titan_env.dispersions import DISPERSION_PRESETS
 
 GRIDS = ("paper", "full")
 WINDS = WIND_NAMES
@@ -44,7 +45,8 @@ class EvalConfig:
     seeds; max_time: episode time limit [s]; trajectory_seeds: seed indices whose trajectories are
     recorded for the trajectory cells (nominal and the two extreme cells); bootstrap_samples /
     bootstrap_seed: the report's bootstrap; command: the command line that made the run
-    (recorded, not interpreted).
+    (recorded, not interpreted); dispersions: the env's model dispersions preset
+    (``titan_env.dispersions.DISPERSION_PRESETS``), "none" flies the exact model.
     """
 
     policies: tuple = DEFAULT_POLICIES
@@ -61,6 +63,7 @@ class EvalConfig:
     bootstrap_seed: int = 0
     command: str = ""
     agent_dirs: tuple = ()
+    dispersions: str = "none"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "policies", _check_labels(self.policies))
@@ -69,6 +72,8 @@ class EvalConfig:
             raise ValueError(f"grid = {self.grid!r} is unknown; allowed: {list(GRIDS)}")
         if self.wind not in WINDS:
             raise ValueError(f"wind = {self.wind!r} is unknown; allowed: {list(WINDS)}")
+        if self.dispersions not in DISPERSION_PRESETS:
+            raise ValueError(f"dispersions = {self.dispersions!r} is unknown; allowed: {list(DISPERSION_PRESETS)}")
         if self.backend not in BACKENDS:
             raise ValueError(f"backend = {self.backend!r} is unknown; allowed: {list(BACKENDS)}")
         for name, lo in (
@@ -100,6 +105,8 @@ class EvalConfig:
         out = {k: d[k] for k in RESULT_FIELDS}
         if self.agent_dirs:
             out["agent_dirs"] = d["agent_dirs"]
+        if self.dispersions != "none":  # only when set, so that directories made before it still resume
+            out["dispersions"] = self.dispersions
         return out
 
 
@@ -208,7 +215,8 @@ def trajectory_cells(cells: Sequence[tuple[float, float]]) -> list[tuple[float, 
 @dataclass(frozen=True)
 class Task:
     """One episode to fly. agent_dir: the trained-agent directory of ``policy``, or "" for a
-    registered policy."""
+    registered policy; dispersions: the env's ``dispersions`` preset (drawn from the episode seed, so
+    every policy flies the same model in a cell and seed)."""
 
     policy: str
     r0_scale: float
@@ -219,6 +227,7 @@ class Task:
     max_time: float
     record_trajectory: bool
     agent_dir: str = ""
+    dispersions: str = "none"
 
     @property
     def key(self) -> tuple:
@@ -240,6 +249,7 @@ def make_tasks(config: EvalConfig) -> list[Task]:
             float(config.max_time),
             (r, v) in traj and s in config.trajectory_seeds,
             dirs.get(p, ""),
+            config.dispersions,
         )
         for p in config.policies
         for (r, v) in cells

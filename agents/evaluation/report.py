@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from . import plots
+from . import dispersion, plots
 from .config import REFERENCE_POLICY
 from .results import RESULTS_FILE, TRAJECTORIES_FILE, load_trajectories, read_results, sort_results
 from .statistics import cell_name, failed_mask, summarize
@@ -38,9 +38,14 @@ def build_report(out_dir: str | Path) -> dict:
     n_samples = int(cfg.get("bootstrap_samples", 2000))
     seed = int(cfg.get("bootstrap_seed", 0))
     summary = summarize(df, n_samples, seed)
+    if cfg.get("dispersions", "none") != "none":
+        exact = dispersion.load_exact(out, None if base_seed is None else int(base_seed))
+        summary["dispersion_study"] = dispersion.study_summary(df, exact, n_samples, seed)
     (out / "summary.json").write_text(json.dumps(_json_clean(summary), indent=2))
     trajectories = load_trajectories(out / TRAJECTORIES_FILE)
     figures = plots.make_all(df, trajectories, out)
+    if "dispersion_study" in summary:
+        figures += dispersion.figures(df, summary["dispersion_study"], out)
     (out / "report.md").write_text(render_markdown(df, summary, cfg, figures))
     return summary
 
@@ -69,8 +74,9 @@ def _read_config(out: Path) -> dict:
 def _header(summary: dict, cfg: dict) -> list[str]:
     lines = ["# Landing evaluation", ""]
     if cfg:
+        world = f", dispersions `{cfg['dispersions']}`" if cfg.get("dispersions", "none") != "none" else ""
         lines += [
-            f"Grid `{cfg.get('grid')}`, wind `{cfg.get('wind')}`, {cfg.get('seeds')} seed(s) per cell, "
+            f"Grid `{cfg.get('grid')}`, wind `{cfg.get('wind')}`{world}, {cfg.get('seeds')} seed(s) per cell, "
             f"base seed {cfg.get('base_seed')}.",
             "",
         ]
@@ -164,7 +170,10 @@ def _failure_table(df: pd.DataFrame) -> list[str]:
 
 def render_markdown(df: pd.DataFrame, summary: dict, cfg: dict, figures: list[str]) -> str:
     """report.md from the results table and its summary (pure)."""
-    lines = _header(summary, cfg) + _overall_table(summary) + _paired_table(summary)
+    lines = _header(summary, cfg) + _overall_table(summary)
+    if "dispersion_study" in summary:
+        lines += dispersion.markdown(summary["dispersion_study"], cfg.get("dispersions", "?"))
+    lines += _paired_table(summary)
     lines += _cell_table(df, summary) + _failure_table(df)
     if figures:
         lines += ["", "## Figures", ""] + [f"![{Path(f).stem}]({f})" for f in figures]

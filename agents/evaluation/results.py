@@ -49,16 +49,20 @@ COLUMNS = (
     "wall_time",
     "planner_time",
     "policy_stats",
+    "dispersion",
 )
+# The header before the dispersion column (issue 14): read as rows without dispersions.
+LEGACY_COLUMNS = COLUMNS[:-1]
 # Columns that depend on the seeds only (not on the machine's speed): compared for reproducibility.
 DETERMINISTIC_COLUMNS = tuple(c for c in COLUMNS if c not in ("wall_time", "planner_time", "policy_stats"))
-STRING_COLUMNS = ("policy", "wind", "error", "policy_stats")
+STRING_COLUMNS = ("policy", "wind", "error", "policy_stats", "dispersion")
 INT_COLUMNS = ("seed", "episode_seed", "touched_down", "failed")
 FLOAT_COLUMNS = tuple(c for c in COLUMNS if c not in STRING_COLUMNS + INT_COLUMNS)
 RESULTS_FILE = "results.csv"
 DROPPED_FILE = "results.dropped.csv"
 TRAJECTORIES_FILE = "trajectories.npz"
 _HEADER = ",".join(COLUMNS)
+_LEGACY_HEADER = ",".join(LEGACY_COLUMNS)
 
 
 def _format(value) -> str:
@@ -121,6 +125,7 @@ class Scan:
     rows: tuple
     lines: tuple
     bad: tuple
+    legacy_header: bool = False
 
 
 class _Bad(Exception):
@@ -169,11 +174,12 @@ def parse_row(fields: Sequence[str], base_seed: int | None = None) -> dict:
         raise _Bad("failed = 0 but the episode has no touchdown or no finite miss_distance")
     if row["failed"] == 1 and not row["error"]:
         raise _Bad("failed = 1 without an error message")
-    if row["policy_stats"]:
-        try:
-            json.loads(row["policy_stats"])
-        except json.JSONDecodeError:
-            raise _Bad("policy_stats is not valid JSON (cut short?)") from None
+    for c in ("policy_stats", "dispersion"):
+        if row[c]:
+            try:
+                json.loads(row[c])
+            except json.JSONDecodeError:
+                raise _Bad(f"{c} is not valid JSON (cut short?)") from None
     if base_seed is not None and row["episode_seed"] != episode_seed(
         base_seed, row["r0_scale"], row["v0_scale"], row["seed"]
     ):
@@ -185,13 +191,17 @@ def _row_key(row: dict) -> tuple:
     return (row["policy"], row["r0_scale"], row["v0_scale"], row["seed"])
 
 
-def _check_header(path: Path, first: bytes) -> None:
+def _check_header(path: Path, first: bytes) -> bool:
+    """True for the header before the dispersion column (``LEGACY_COLUMNS``); ValueError unless a header."""
+    if first.rstrip(b"\r") == _LEGACY_HEADER.encode():
+        return True
     if first.rstrip(b"\r") != _HEADER.encode():
         shown = first[:120].decode("utf-8", "replace")
         raise ValueError(
             f"{path}, line 1: {shown!r} is not the header of an evaluate.py results.csv "
             f"(expected {_HEADER!r}); point evaluate.py at a directory that it wrote"
         )
+    return False
 
 
 def scan_results(path: str | Path, base_seed: int | None = None) -> Scan:
@@ -208,7 +218,7 @@ def scan_results(path: str | Path, base_seed: int | None = None) -> Scan:
     raw = raw[:-1] if not torn else raw
     if not raw or (len(raw) == 1 and torn):
         raise ValueError(f"{path} has no complete header line; delete the file and run again")
-    _check_header(path, raw[0])
+    legacy = _check_header(path, raw[0])
     rows, lines, bad = [], [], []
     seen: dict = {}
     for i, chunk in enumerate(raw[1:], start=2):
@@ -226,7 +236,7 @@ def scan_results(path: str | Path, base_seed: int | None = None) -> Scan:
                 fields = next(csv.reader([line], strict=True))
             except csv.Error as exc:
                 raise _Bad(f"not a CSV row ({exc})") from None
-            row = parse_row(fields, base_seed)
+            row = parse_row(fields + [""] if legacy and len(fields) == len(LEGACY_COLUMNS) else fields, base_seed)
         except _Bad as exc:
             bad.append(BadLine(i, str(exc), text))
             continue
@@ -240,7 +250,7 @@ def scan_results(path: str | Path, base_seed: int | None = None) -> Scan:
         lines.append(i)
     keep = [k for k, r in enumerate(rows) if r is not None]
     bad.sort(key=lambda b: b.line)
-    return Scan(tuple(rows[k] for k in keep), tuple(lines[k] for k in keep), tuple(bad))
+    return Scan(tuple(rows[k] for k in keep), tuple(lines[k] for k in keep), tuple(bad), legacy)
 
 
 def describe_bad(path: Path, bad: BadLine) -> str:
@@ -277,13 +287,14 @@ def read_results(path: str | Path, base_seed: int | None = None) -> pd.DataFrame
 def repair_results(path: str | Path, scan: Scan) -> tuple:
     """Rewrite ``path`` with only the valid rows of ``scan`` (atomically: a temporary file renamed
     over it) and append the dropped lines to ``results.dropped.csv`` beside it; returns the
-    dropped :class:`BadLine` s."""
+    dropped :class:`BadLine` s. A file with the legacy header is rewritten with today's."""
     path = Path(path)
-    if not scan.bad:
+    if not scan.bad and not scan.legacy_header:
         return ()
-    with open(path.with_name(DROPPED_FILE), "a", encoding="utf-8") as f:
-        for b in scan.bad:
-            f.write(f"{b.line}: {b.reason}: {b.text}\n")
+    if scan.bad:
+        with open(path.with_name(DROPPED_FILE), "a", encoding="utf-8") as f:
+            for b in scan.bad:
+                f.write(f"{b.line}: {b.reason}: {b.text}\n")
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w", encoding="utf-8", newline="") as f:
         f.write(_HEADER + "\r\n")

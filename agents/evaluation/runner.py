@@ -95,6 +95,7 @@ def _base_row(task: Task) -> dict:
         failed=0,
         error="",
         policy_stats="",
+        dispersion="",
     )
     return row
 
@@ -103,7 +104,9 @@ def _fly(env, policy, task: Task, row: dict, points: list, last: dict) -> None:
     """Fly the episode, filling ``row``, ``points`` and ``last`` (the latest info, kept when a step
     raises). Raises what the env or policy raise."""
     options = {"r0_scale": task.r0_scale, "v0_scale": task.v0_scale, "wind": task.wind, "max_time": task.max_time}
-    obs, info = env.reset(seed=task.episode_seed, options=options)
+    obs, info = env.reset(seed=task.episode_seed, options=options | {"dispersions": task.dispersions})
+    if task.dispersions != "none":
+        row["dispersion"] = json.dumps(info["dispersion"])
     last.update(info)
     if callable(getattr(policy, "reset", None)):
         policy.reset()

@@ -1,0 +1,53 @@
+"""Analysis bounds: the SCvx expert told hidden truth it cannot have in flight. Not policies to deploy.
+
+``expert-true-model`` (:class:`TrueModelExpert`): the expert planning, tracking and estimating the
+wind on the model the simulator flies (``env.unwrapped.true_model``, the per-episode draw of the
+``dispersions`` option) instead of the nominal one (``env.unwrapped.model``). Without dispersions the
+two are the same model and it flies exactly as the expert does. Under dispersions, the gap between
+``expert`` and ``expert-true-model`` on the same seeds is the part of the expert's miss that comes
+from flying a vehicle it does not know (``evaluate.py --dispersions titan``).
+"""
+
+from __future__ import annotations
+
+from agents.expert import SCvxExpert
+
+
+class _TrueModelView:
+    """The env with ``model`` replaced by the simulator's true model (every other attribute the env's)."""
+
+    def __init__(self, env) -> None:
+        self._env = env
+
+    @property
+    def model(self):
+        return self._env.true_model
+
+    def __getattr__(self, name: str):
+        return getattr(self._env, name)
+
+
+class TrueModelExpert(SCvxExpert):
+    """The SCvx expert on the simulator's true (dispersed) model: an analysis bound, **not a policy
+    to deploy** (it reads hidden state; ``load_policy("expert-true-model", env)``).
+
+    Everything else is the expert's: the same settings, plans, re-plans, tracking and wind filter,
+    which all read the model through ``_base()``. The planner is rebuilt whenever the true model
+    changes, i.e. every dispersed episode. ``env`` must be the TitanParafoil env itself or a wrapper
+    of it (``env.unwrapped`` is read).
+    """
+
+    def __init__(self, env, *args, **kwargs) -> None:
+        from titan_env.env import TitanParafoilEnv
+
+        base = env.unwrapped if hasattr(env, "unwrapped") else env
+        if not isinstance(base, TitanParafoilEnv):
+            raise ValueError(
+                f"TrueModelExpert: env {env!r} has no simulator model to read; allowed: a "
+                "TitanParafoil env (or a wrapper of one)"
+            )
+        super().__init__(env, *args, **kwargs)
+        self._view = _TrueModelView(base)
+
+    def _base(self):
+        return self._view

@@ -1,0 +1,247 @@
+"""The dispersion study: every policy flown on the same drawn models, beside the exact-model run.
+
+``evaluate.py --dispersions PRESET --out DIR`` flies the evaluation twice on the same cells and
+seeds: on the exact model into ``DIR/exact_model/`` (a complete evaluation directory of its own)
+and under the env's ``dispersions=PRESET`` into ``DIR``. The model of an episode is drawn from its
+episode seed only, so every policy flies the same model in a cell and seed, and the start and wind
+are those of the exact-model episode of that seed: the two runs pair episode by episode. Each row
+of ``DIR/results.csv`` records its multipliers (the ``dispersion`` column, JSON).
+
+The report of ``DIR`` then adds: each policy's miss on the exact and on the dispersed models with
+the paired difference (dispersed minus exact, same cell and seed), and which parameters drive the
+miss: Spearman rank correlations of the miss with each multiplier per policy (a table and a figure).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from .config import EvalConfig
+from .results import RESULTS_FILE, read_results
+from .statistics import _CELL, bootstrap_ci, failed_mask
+
+EXACT_MODEL_DIR = "exact_model"
+TOP_PARAMETERS = 3  # scatter panels per policy in the figure
+
+
+def exact_model_config(config: EvalConfig) -> EvalConfig:
+    """The exact-model twin of a dispersion run: the same settings, no dispersions, in DIR/exact_model."""
+    return dataclasses.replace(config, dispersions="none", out=str(Path(config.out) / EXACT_MODEL_DIR))
+
+
+def run_study(config: EvalConfig, progress=None, worker_setup=None, report: bool = True) -> pd.DataFrame:
+    """``run_evaluation`` of ``config``; with dispersions, first of its exact-model twin (with that
+    twin's own report), so that ``config``'s report can put the two side by side. Returns the rows
+    of ``config``."""
+    from .report import build_report
+    from .runner import run_evaluation
+
+    if config.dispersions != "none":
+        twin = exact_model_config(config)
+        run_evaluation(twin, progress=progress, worker_setup=worker_setup, report=False)
+        build_report(twin.out)
+    return run_evaluation(config, progress=progress, worker_setup=worker_setup, report=report)
+
+
+def multipliers(df: pd.DataFrame) -> pd.DataFrame:
+    """The ``dispersion`` column as one float column per parameter (index of ``df``; empty: none)."""
+    rows = [json.loads(s) if isinstance(s, str) and s else {} for s in df.get("dispersion", pd.Series(dtype=object))]
+    return pd.DataFrame(rows, index=df.index, dtype=float)
+
+
+def dispersed_parameters(m: pd.DataFrame) -> list[str]:
+    """The parameters whose multipliers vary (those with a spread)."""
+    return [c for c in m.columns if m[c].nunique(dropna=True) > 1]
+
+
+def rank_correlations(df: pd.DataFrame) -> dict:
+    """``{policy: {parameter: {"rho", "p", "n"}}}``: Spearman's rank correlation of the miss with each
+    varying multiplier over a policy's completed episodes (failed ones left out)."""
+    m = multipliers(df)
+    params = dispersed_parameters(m)
+    ok = ~failed_mask(df)
+    out: dict = {}
+    for policy in dict.fromkeys(df["policy"]):
+        sel = ok & (df["policy"] == policy)
+        miss = df.loc[sel, "miss_distance"].to_numpy(float)
+        out[policy] = {}
+        for name in params:
+            x = m.loc[sel, name].to_numpy(float)
+            if miss.size < 3:
+                rho, p = math.nan, math.nan
+            else:
+                res = stats.spearmanr(x, miss)
+                rho, p = float(res.statistic), float(res.pvalue)
+            out[policy][name] = {"rho": rho, "p": p, "n": int(miss.size)}
+    return out
+
+
+def _stats(miss: np.ndarray) -> dict:
+    return {
+        "n": int(miss.size),
+        "median": float(np.median(miss)) if miss.size else math.nan,
+        "mean": float(miss.mean()) if miss.size else math.nan,
+    }
+
+
+def study_summary(df: pd.DataFrame, exact: pd.DataFrame | None, n_samples: int = 2000, seed: int = 0) -> dict:
+    """Per policy: the miss on the exact and the dispersed models (completed episodes), the paired
+    difference dispersed minus exact on matching (cell, seed) with bootstrap CIs, and the rank
+    correlations of :func:`rank_correlations`."""
+    ok = df[~failed_mask(df)]
+    ok_exact = exact[~failed_mask(exact)] if exact is not None else None
+    policies: dict = {}
+    for p in dict.fromkeys(df["policy"]):
+        d = ok[ok["policy"] == p]
+        entry = {
+            "dispersed": _stats(d["miss_distance"].to_numpy(float)),
+            "n_failed": int(failed_mask(df[df["policy"] == p]).sum()),
+        }
+        if ok_exact is not None:
+            e = ok_exact[ok_exact["policy"] == p]
+            entry["exact"] = _stats(e["miss_distance"].to_numpy(float))
+            pair = d[_CELL + ["miss_distance"]].merge(e[_CELL + ["miss_distance"]], on=_CELL, suffixes=("", "_exact"))
+            diff = (pair["miss_distance"] - pair["miss_distance_exact"]).to_numpy(float)
+            entry["paired_difference"] = {
+                **_stats(diff),
+                "mean_ci95": list(bootstrap_ci(diff, np.mean, n_samples, seed)),
+                "median_ci95": list(bootstrap_ci(diff, np.median, n_samples, seed)),
+            }
+        policies[p] = entry
+    return {"policies": policies, "rank_correlations": rank_correlations(df), "exact_model_run": ok_exact is not None}
+
+
+def load_exact(out: Path, base_seed: int | None) -> pd.DataFrame | None:
+    path = out / EXACT_MODEL_DIR / RESULTS_FILE
+    return read_results(path, base_seed) if path.exists() else None
+
+
+def _fmt(x, digits: int = 2) -> str:
+    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}f}"
+
+
+def markdown(study: dict, preset: str) -> list[str]:
+    """The report's dispersion-study section (pure)."""
+    pols = study["policies"]
+    lines = [
+        "",
+        f"## Dispersion study: exact model and `{preset}` dispersions, paired by cell and seed",
+        "",
+        f"Every policy flew the same drawn models (`dispersions={preset}`, drawn from the episode seed); the "
+        f"exact-model run is `{EXACT_MODEL_DIR}/` (same cells, seeds, starts and winds). Miss distance [m] of "
+        "the completed episodes; paired difference = dispersed minus exact miss, same cell and seed "
+        "(95 % bootstrap CIs).",
+        "",
+        "| policy | exact median | exact mean | dispersed median | dispersed mean | failed | "
+        "paired mean [CI] | paired median [CI] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for p, s in pols.items():
+        e, d, pd_ = s.get("exact", {}), s["dispersed"], s.get("paired_difference")
+        paired = (
+            f"{_fmt(pd_['mean'])} [{_fmt(pd_['mean_ci95'][0])}, {_fmt(pd_['mean_ci95'][1])}] | "
+            f"{_fmt(pd_['median'])} [{_fmt(pd_['median_ci95'][0])}, {_fmt(pd_['median_ci95'][1])}]"
+            if pd_
+            else "- | -"
+        )
+        lines.append(
+            f"| {p} | {_fmt(e.get('median'))} | {_fmt(e.get('mean'))} | {_fmt(d['median'])} | {_fmt(d['mean'])} | "
+            f"{s['n_failed']} | {paired} |"
+        )
+    if not study["exact_model_run"]:
+        lines += ["", f"(No `{EXACT_MODEL_DIR}/results.csv` here: the exact-model columns are empty.)"]
+    lines += _correlation_table(study["rank_correlations"])
+    return lines
+
+
+def _correlation_table(corr: dict) -> list[str]:
+    policies = list(corr)
+    params = list(dict.fromkeys(k for p in policies for k in corr[p]))
+    if not params:
+        return []
+    n = {p: next(iter(corr[p].values()))["n"] if corr[p] else 0 for p in policies}
+    lines = [
+        "",
+        "### Which parameters drive the miss",
+        "",
+        "Spearman rank correlation of the miss with each multiplier, per policy (n = "
+        + ", ".join(f"{n[p]} for {p}" for p in policies)
+        + "); ** marks p < 0.01, * p < 0.05 (uncorrected for the number of parameters). Rows sorted by the "
+        "largest |rho| over the policies.",
+        "",
+        "| parameter | " + " | ".join(policies) + " |",
+        "|---|" + "---|" * len(policies),
+    ]
+
+    def strength(name: str) -> float:
+        vals = [abs(corr[p][name]["rho"]) for p in policies if math.isfinite(corr[p][name]["rho"])]
+        return max(vals) if vals else 0.0
+
+    for name in sorted(params, key=strength, reverse=True):
+        cells = []
+        for p in policies:
+            c = corr[p][name]
+            star = "**" if c["p"] < 0.01 else ("*" if c["p"] < 0.05 else "")
+            cells.append(f"{_fmt(c['rho'])}{star}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def figures(df: pd.DataFrame, study: dict, out: Path) -> list[str]:
+    """``dispersion_correlations.png`` (rank correlations, parameters x policies) and
+    ``dispersion_scatter.png`` (miss against each policy's most correlated multipliers)."""
+    import matplotlib.pyplot as plt
+
+    corr = study["rank_correlations"]
+    policies = list(corr)
+    params = list(dict.fromkeys(k for p in policies for k in corr[p]))
+    if not params:
+        return []
+    grid = np.array([[corr[p][k]["rho"] for p in policies] for k in params])
+    fig, ax = plt.subplots(figsize=(1.6 * len(policies) + 3, 0.32 * len(params) + 1.5))
+    im = ax.imshow(grid, cmap="coolwarm", vmin=-1, vmax=1, aspect="auto")
+    ax.set_xticks(range(len(policies)), policies)
+    ax.set_yticks(range(len(params)), params)
+    for i in range(len(params)):
+        for j in range(len(policies)):
+            if np.isfinite(grid[i, j]):
+                ax.text(j, i, f"{grid[i, j]:.2f}", ha="center", va="center", fontsize=7)
+    fig.colorbar(im, ax=ax, label="Spearman rho (miss, multiplier)")
+    ax.set_title("Which parameters drive the miss")
+    fig.tight_layout()
+    fig.savefig(out / "dispersion_correlations.png", dpi=100)
+    plt.close(fig)
+    _scatter(df, corr, policies, out / "dispersion_scatter.png")
+    return ["dispersion_correlations.png", "dispersion_scatter.png"]
+
+
+def _scatter(df: pd.DataFrame, corr: dict, policies: list[str], path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    m = multipliers(df)
+    ok = ~failed_mask(df)
+    fig, axes = plt.subplots(len(policies), TOP_PARAMETERS, figsize=(3.2 * TOP_PARAMETERS, 2.6 * len(policies)))
+    axes = np.atleast_2d(axes)
+    for i, p in enumerate(policies):
+        ranked = sorted(corr[p], key=lambda k: -abs(corr[p][k]["rho"]) if math.isfinite(corr[p][k]["rho"]) else 0)
+        sel = ok & (df["policy"] == p)
+        for j in range(TOP_PARAMETERS):
+            ax = axes[i, j]
+            if j >= len(ranked):
+                ax.axis("off")
+                continue
+            k = ranked[j]
+            ax.scatter(m.loc[sel, k], df.loc[sel, "miss_distance"], s=10)
+            ax.set_xlabel(f"{k} multiplier")
+            ax.set_ylabel(f"{p} miss [m]")
+            ax.set_title(f"rho = {corr[p][k]['rho']:.2f}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
