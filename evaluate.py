@@ -99,7 +99,7 @@ class _Progress:
     """The console during a run: the rows dropped from results.csv, then a tqdm bar; counts the episodes saved."""
 
     def __init__(self, disable: bool) -> None:
-        self.disable, self.bar, self.total, self.done = disable, None, 0, 0
+        self.disable, self.bar, self.total, self.done, self.out = disable, None, 0, 0, None
 
     def __call__(self, event: dict) -> None:
         from tqdm import tqdm
@@ -108,7 +108,7 @@ class _Progress:
             self.close()  # a dispersion study runs twice: the exact-model run, then the dispersed one
             for line in event.get("dropped", ()):
                 print(f"dropped {line}; that episode is flown again", file=sys.stderr)
-            self.total, self.done = event["total"], event["done"]
+            self.total, self.done, self.out = event["total"], event["done"], event.get("out")
             self.bar = tqdm(total=self.total, initial=self.done, unit="episode", disable=self.disable)
             return
         self.done += 1
@@ -186,7 +186,8 @@ def _run(config: EvalConfig, args) -> int:
     except KeyboardInterrupt:
         progress.close()
         print(
-            f"interrupted: {progress.done} of {progress.total} episodes are saved in {config.out}/results.csv; "
+            f"interrupted: {progress.done} of {progress.total} episodes are saved in "
+            f"{progress.out or config.out}/results.csv; "
             "run the same command again to resume",
             file=sys.stderr,
         )

@@ -98,7 +98,7 @@ def test_a_repeated_row_is_dropped_not_counted_twice(run_copy, done_run):
 @pytest.mark.parametrize(
     "mutate, reason",
     [
-        (lambda b: b + b" not a row\n", "1 fields; a row has 20"),
+        (lambda b: b + b" not a row\n", f"1 fields; a row has {len(COLUMNS)}"),
         (lambda b: b.replace(b"none,", b"none,abc", 1), "miss_distance = 'abc"),
         (lambda b: b[:400] + b"\xff" + b[401:], "not UTF-8 text (byte 0xff"),
         (lambda b: b.replace(b",0,,", b",2,,", 1), "failed = 2; allowed: 0 to 1"),

@@ -28,12 +28,26 @@ from .results import RESULTS_FILE, read_results
 from .statistics import _CELL, bootstrap_ci, failed_mask
 
 EXACT_MODEL_DIR = "exact_model"
+#: Policies that are another policy when the model is exact (they differ only in reading the dispersed
+#: truth): the exact-model twin does not fly them again, and the report uses the other's rows.
+EXACT_MODEL_ALIASES = {"expert-true-model": "expert"}
 TOP_PARAMETERS = 3  # scatter panels per policy in the figure
 
 
+def _aliases(policies) -> dict[str, str]:
+    return {p: a for p, a in EXACT_MODEL_ALIASES.items() if p in policies and a in policies}
+
+
 def exact_model_config(config: EvalConfig) -> EvalConfig:
-    """The exact-model twin of a dispersion run: the same settings, no dispersions, in DIR/exact_model."""
-    return dataclasses.replace(config, dispersions="none", out=str(Path(config.out) / EXACT_MODEL_DIR))
+    """The exact-model twin of a dispersion run: the same settings, no dispersions, in DIR/exact_model,
+    without the policies of ``EXACT_MODEL_ALIASES`` whose other policy is flown."""
+    aliases = _aliases(config.policies)
+    return dataclasses.replace(
+        config,
+        dispersions="none",
+        out=str(Path(config.out) / EXACT_MODEL_DIR),
+        policies=tuple(p for p in config.policies if p not in aliases),
+    )
 
 
 def run_study(config: EvalConfig, progress=None, worker_setup=None, report: bool = True) -> pd.DataFrame:
@@ -97,6 +111,7 @@ def study_summary(df: pd.DataFrame, exact: pd.DataFrame | None, n_samples: int =
     correlations of :func:`rank_correlations`."""
     ok = df[~failed_mask(df)]
     ok_exact = exact[~failed_mask(exact)] if exact is not None else None
+    aliases = _aliases(list(df["policy"].unique()))
     policies: dict = {}
     for p in dict.fromkeys(df["policy"]):
         d = ok[ok["policy"] == p]
@@ -105,7 +120,9 @@ def study_summary(df: pd.DataFrame, exact: pd.DataFrame | None, n_samples: int =
             "n_failed": int(failed_mask(df[df["policy"] == p]).sum()),
         }
         if ok_exact is not None:
-            e = ok_exact[ok_exact["policy"] == p]
+            if p in aliases and p not in set(ok_exact["policy"]):
+                entry["exact_is"] = aliases[p]
+            e = ok_exact[ok_exact["policy"] == entry.get("exact_is", p)]
             entry["exact"] = _stats(e["miss_distance"].to_numpy(float))
             pair = d[_CELL + ["miss_distance"]].merge(e[_CELL + ["miss_distance"]], on=_CELL, suffixes=("", "_exact"))
             diff = (pair["miss_distance"] - pair["miss_distance_exact"]).to_numpy(float)
@@ -138,6 +155,16 @@ def markdown(study: dict, preset: str) -> list[str]:
         f"exact-model run is `{EXACT_MODEL_DIR}/` (same cells, seeds, starts and winds). Miss distance [m] of "
         "the completed episodes; paired difference = dispersed minus exact miss, same cell and seed "
         "(95 % bootstrap CIs).",
+        *(
+            [
+                "",
+                "On the exact model "
+                + ", ".join(f"`{p}` is `{s['exact_is']}`" for p, s in pols.items() if "exact_is" in s)
+                + " (the same model, so the same flight): the exact-model run flew it once.",
+            ]
+            if any("exact_is" in s for s in pols.values())
+            else []
+        ),
         "",
         "| policy | exact median | exact mean | dispersed median | dispersed mean | failed | "
         "paired mean [CI] | paired median [CI] |",

@@ -381,7 +381,7 @@ def run_evaluation(
 ) -> pd.DataFrame:
     """Run (or resume) the evaluation; returns all rows of results.csv, sorted.
 
-    progress: called once first with ``{"total": n, "done": k, "dropped": [text, ...]}`` (the bad
+    progress: called once first with ``{"total": n, "done": k, "dropped": [text, ...], "out": DIR}`` (the bad
     lines of an existing results.csv that were dropped to be flown again; without ``progress`` they
     are logged as warnings), then with each finished row; worker_setup: a picklable callable run
     once in each worker process before it builds its policies (e.g. to register a test policy);
@@ -395,7 +395,7 @@ def run_evaluation(
     tasks = [t for t in make_tasks(config) if t.key not in done]
     logger.info("%d episodes to run, %d already in %s", len(tasks), len(done), csv_path)
     if progress is not None:
-        progress({"total": len(tasks) + len(done), "done": len(done), "dropped": dropped})
+        progress({"total": len(tasks) + len(done), "done": len(done), "dropped": dropped, "out": str(out)})
     else:
         for d in dropped:
             logger.warning("dropped %s; that episode is flown again", d)
