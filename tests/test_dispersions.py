@@ -73,10 +73,10 @@ def test_none_is_todays_env_bit_for_bit(spec):
     assert _digest(env) == PRE_DISPERSION_DIGEST
 
 
-def test_none_reports_unit_multipliers_and_nominal_model():
+def test_none_adds_no_info_and_flies_the_nominal_model():
     env = _make()
     _, info = env.reset(seed=1)
-    assert info["dispersion"] == dict.fromkeys(PARAMETERS, 1.0)
+    assert "dispersion" not in info  # the info of today's env
     assert env.unwrapped.true_model is env.unwrapped.model
 
 
@@ -153,8 +153,9 @@ def test_reset_option_and_validation():
     env = gym.make(titan_env.ENV_ID, wind="none")
     _, info = env.reset(seed=0, options={"dispersions": "titan"})
     assert info["dispersion"] != dict.fromkeys(PARAMETERS, 1.0)
+    assert set(info["dispersion"]) == set(PARAMETERS)
     _, info = env.reset(seed=0)  # options do not persist
-    assert info["dispersion"] == dict.fromkeys(PARAMETERS, 1.0)
+    assert "dispersion" not in info and env.unwrapped.true_model is env.unwrapped.model
     with pytest.raises(ValueError, match="allowed: one of \\['none', 'titan'\\]"):
         gym.make(titan_env.ENV_ID, dispersions="mars")
     with pytest.raises(ValueError, match="brake"):

@@ -238,7 +238,7 @@ class TitanParafoilEnv(gym.Env):
     ``miss_distance`` [m] (horizontal), ``touchdown_speed`` [m/s], ``control_effort``
     (integral of delta_s^2 + delta_a^2 dt [s]), ``wind_enu`` (3,) [m/s] and
     ``upwind_heading_error`` [rad] (angle between the ground track and the upwind direction;
-    NaN in still air). At reset also ``dispersion``: {parameter: multiplier} of the model dispersions.
+    NaN in still air). With dispersions, at reset also ``dispersion``: {parameter: multiplier}.
 
     ## Options
     Keywords of ``gym.make`` and of ``reset(options=...)``: the fields of ``EnvConfig``
@@ -345,7 +345,7 @@ class TitanParafoilEnv(gym.Env):
         self._x = x
         if self.render_mode is not None:
             self._history = [(0.0, x.copy())]
-        return self._obs(), self._info() | {"dispersion": dict(self._dispersion)}
+        return self._obs(), self._info() | ({"dispersion": dict(self._dispersion)} if self._spreads.active else {})
 
     def step(self, action):
         if self._x is None:
