@@ -307,3 +307,18 @@ def test_exact_model_twin_flies_an_aliased_bound_once():
     assert twin.out == str(Path("x") / EXACT_MODEL_DIR)
     alone = exact_model_config(EvalConfig(policies=("expert-true-model", "homing"), dispersions="titan"))
     assert alone.policies == ("expert-true-model", "homing")
+
+
+@pytest.mark.parametrize("wind", ["none", "titan"])
+def test_vector_env_flies_each_single_envs_drawn_model(wind):
+    vec = gym.make_vec(titan_env.ENV_ID, num_envs=2, wind=wind, dispersions="titan")
+    singles = [gym.make(titan_env.ENV_ID, wind=wind, dispersions="titan") for _ in range(2)]
+    obs, _ = vec.reset(seed=3)
+    for i, env in enumerate(singles):
+        env.reset(seed=3 + i)
+    for _ in range(80):
+        obs, *_ = vec.step(np.zeros((2, 2), np.float32))
+        ref = [env.step(np.zeros(2, np.float32))[0] for env in singles]
+    assert all(np.array_equal(obs[i], ref[i]) for i in range(2))
+    with pytest.raises(ValueError, match="navigation noise"):
+        gym.make_vec(titan_env.ENV_ID, num_envs=2, dispersions=Dispersions(nav_position=1.0)).reset(seed=0)

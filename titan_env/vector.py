@@ -193,7 +193,9 @@ class TitanParafoilVectorEnv(VectorEnv):
         self._t[i] = env.time
         self._effort[i] = env._effort
         self._wind[i] = env._cur_wind
-        self._p[i] = env.model.p
+        self._p[i] = env.true_model.p  # the model the single env flies (dispersed per episode, or the nominal one)
+        if env._spreads.navigation_noise:
+            raise ValueError("navigation noise (Dispersions.nav_*) is not batched; use vectorization_mode='sync'")
         self._dt[i], self._nsub[i] = cfg.integrator.dt, cfg.integrator.substeps
         w = cfg.reward
         self._weights[i] = (w.control_effort, w.miss, w.touchdown_speed)
