@@ -37,7 +37,9 @@ def _summary(label: str, rows: list[tuple]) -> str:
     n = len(rows)
     return (
         f"{label}: {sum(conv)}/{n} converged ({100 * sum(conv) / n:.0f} %), {sum(reach)}/{n} reachable "
-        f"({100 * sum(reach) / n:.0f} %), iterations median {statistics.median(its):.0f} max {max(its)}, "
+        f"({100 * sum(reach) / n:.0f} %), converged among the reachable "
+        f"{sum(c and r for c, r in zip(conv, reach))}/{sum(reach)}, "
+        f"iterations median {statistics.median(its):.0f} max {max(its)}, "
         f"wall median {np.median(w):.3f} s p90 {np.percentile(w, 90):.3f} s max {w.max():.3f} s, "
         f"wall/solver median {statistics.median(ratios):.2f} max {max(ratios):.2f} (all the plan's solves), "
         f"plans needing more than one solve {sum(k > 1 for k in solves)}"

@@ -5,8 +5,7 @@ brake deflections; ``titan_env.core.dynamics``) and the controls are the two bra
 the plan is flown by the same equations that were linearised: ``ParafoilProblem.dynamics`` *is*
 ``titan_env.core.dynamics.derivative`` (batch form) and its Jacobians are that function's complex-
 step derivatives. The final time is free (time dilation): touchdown is the node where the altitude
-reaches 0. See docs/guidance.md, "Parafoil guidance", for the formulation and its deviations. The
-planner (first plans, re-plans, the minimum-landing-error fallback) is ``guidance.planner``.
+reaches 0 (docs/guidance.md, "Parafoil guidance"). The planner is ``guidance.planner``.
 
 Convex subproblem (physical units, NED; K nodes, k = 0..K-1; p the aim point, the target unless
 the planner flies to the best reachable point):

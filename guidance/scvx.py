@@ -23,13 +23,16 @@ import logging
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from typing import Any
 
 import cvxpy as cp
 import numpy as np
 
 from guidance.discretize import Discretization, discretize
+from guidance.scvx_state import Candidate as _Candidate
+from guidance.scvx_state import Iterate as _Iterate
+from guidance.scvx_state import Run as _Run
+from guidance.scvx_state import Subproblem as _Subproblem
 from guidance.scvx_types import (
     BUILDS,
     STOPPING_RULES,
@@ -64,57 +67,6 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 _OK_STATUSES = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
-
-
-@dataclass
-class _Subproblem:
-    """The cvxpy objects of one formulation (built once, or once per iteration)."""
-
-    problem: cp.Problem
-    xh: cp.Variable
-    uh: cp.Variable
-    sh: cp.Variable | None
-    nu: cp.Variable  # w_v * nu (see _formulate)
-    cost: cp.Expression
-    params: dict[str, cp.Parameter] = field(default_factory=dict)
-    data_params: dict[str, cp.Parameter] = field(default_factory=dict)
-
-
-@dataclass
-class _Iterate:
-    """The reference of an iteration: physical trajectory, its discretization, its cost."""
-
-    X: np.ndarray
-    U: np.ndarray
-    sigma: float
-    d: Discretization
-    cost: float = math.nan
-
-
-@dataclass(frozen=True)
-class _Candidate:
-    """A subproblem solution and the measures the stopping rules and the ratio test need."""
-
-    X: np.ndarray
-    U: np.ndarray
-    sigma: float
-    nu_norm: float
-    step: float
-    cost: float
-
-
-@dataclass
-class _Run:
-    """Per-solve bookkeeping."""
-
-    settings: SCvxSettings
-    sigma_fixed: float
-    eta: float
-    records: list[IterationRecord] = field(default_factory=list)
-    status: SolveStatus = SolveStatus.MAX_ITERATIONS
-    message: str = ""
-    solver_total: float = 0.0
-    build_time: float = 0.0
 
 
 class SCvxSolver:
