@@ -83,6 +83,9 @@ class ParafoilPlanner:
     #: ``ParafoilProblem.defect_tolerance()`` and the cost settled to ``cold_cost_rtol`` relative
     #: (the cost is in metres of miss, w_miss = 1 /m, and ~0.05-1 on a reachable plan: <= 1 mm)
     cold_stopping = "feasibility_cost"
+    #: [m] a usable warm re-plan whose touchdown lies farther than this from its aim point gets the
+    #: out-of-reach treatment (``_replan_out_of_reach``); nearer, it is flown as it is
+    replan_fallback_miss = 10.0
     cold_cost_rtol = 1e-3
 
     def __init__(
@@ -133,6 +136,10 @@ class ParafoilPlanner:
             return dataclasses.replace(plan, reachable=False)
         if warm is None:
             return self._best_reachable(x0, wind_N, opt, plan)
+        if plan.usable and plan.planned_miss <= self.replan_fallback_miss:
+            # a usable re-plan a few metres out is the wind's doing, and later re-plans correct it
+            # (the titan preset's gusts); the extra solves are for plans clearly out of reach
+            return dataclasses.replace(plan, reachable=False, fallback="none")
         return self._replan_out_of_reach(x0, wind_N, warm, elapsed, opt, aim, plan)
 
     def _replan_fallback(self, x0, wind_N, warm: Plan, elapsed, opt: PlanOptions) -> Plan:
