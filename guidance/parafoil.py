@@ -49,7 +49,6 @@ from .parafoil_kernels import alpha_and_gradient, discretize_foh
 from .scvx import Scaling, SCvxResult, SolveStatus
 
 logger = logging.getLogger(__name__)
-
 LANDINGS = ("target", "min_error")
 
 
@@ -429,11 +428,12 @@ def cost_terms(
 @dataclass(frozen=True)
 class Plan:
     """A solved plan: node times t (K,) [s from the plan's start], states X (K, 15), commands
-    U (K, 2) (first-order hold between nodes), and the SCvx result; ``spec`` and ``substeps``:
-    what it was solved with; ``reachable``: whether its touchdown lies within
-    ``reach_tolerance`` of the target; ``fallback``: "none", or "min_landing_error" when it flies
-    to the best reachable point instead (``ParafoilPlanner.plan``); ``solves`` and
-    ``solver_time_total_s``: the SCvx solves the planner ran for it and their Clarabel time."""
+    U (K, 2) (first-order hold between nodes), the SCvx result; ``spec``, ``substeps``: what it
+    was solved with; ``reachable``: the planner's finding that the target can be reached (the
+    touchdown within ``reach_tolerance``; a warm re-plan within ``replan_fallback_miss`` keeps
+    its warm start's finding); ``fallback``: "none", or "min_landing_error" when it flies to the
+    best reachable point (``ParafoilPlanner.plan``); ``solves``, ``solver_time_total_s``: the
+    planner's SCvx solves for it and their Clarabel time."""
 
     t: np.ndarray
     X: np.ndarray

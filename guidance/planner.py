@@ -139,7 +139,7 @@ class ParafoilPlanner:
         if plan.usable and plan.planned_miss <= self.replan_fallback_miss:
             # a usable re-plan a few metres out is the wind's doing, and later re-plans correct it
             # (the titan preset's gusts); the extra solves are for plans clearly out of reach
-            return dataclasses.replace(plan, reachable=False, fallback="none")
+            return dataclasses.replace(plan, reachable=warm.reachable, fallback="none")
         return self._replan_out_of_reach(x0, wind_N, warm, elapsed, opt, aim, plan)
 
     def _replan_fallback(self, x0, wind_N, warm: Plan, elapsed, opt: PlanOptions) -> Plan:
