@@ -5,8 +5,7 @@ brake deflections; ``titan_env.core.dynamics``) and the controls are the two bra
 the plan is flown by the same equations that were linearised: ``ParafoilProblem.dynamics`` *is*
 ``titan_env.core.dynamics.derivative`` (batch form) and its Jacobians are that function's complex-
 step derivatives. The final time is free (time dilation): touchdown is the node where the altitude
-reaches 0. See docs/guidance.md, "Parafoil guidance", for the formulation and its deviations. The
-planner (first plans, re-plans, the minimum-landing-error fallback) is ``guidance.planner``.
+reaches 0 (docs/guidance.md, "Parafoil guidance"). The planner is ``guidance.planner``.
 
 Convex subproblem (physical units, NED; K nodes, k = 0..K-1; p the aim point, the target unless
 the planner flies to the best reachable point):
@@ -50,7 +49,6 @@ from .parafoil_kernels import alpha_and_gradient, discretize_foh
 from .scvx import Scaling, SCvxResult, SolveStatus
 
 logger = logging.getLogger(__name__)
-
 LANDINGS = ("target", "min_error")
 
 
@@ -430,11 +428,12 @@ def cost_terms(
 @dataclass(frozen=True)
 class Plan:
     """A solved plan: node times t (K,) [s from the plan's start], states X (K, 15), commands
-    U (K, 2) (first-order hold between nodes), and the SCvx result; ``spec`` and ``substeps``:
-    what it was solved with; ``reachable``: whether its touchdown lies within
-    ``reach_tolerance`` of the target; ``fallback``: "none", or "min_landing_error" when it flies
-    to the best reachable point instead (``ParafoilPlanner.plan``); ``solves`` and
-    ``solver_time_total_s``: the SCvx solves the planner ran for it and their Clarabel time."""
+    U (K, 2) (first-order hold between nodes), the SCvx result; ``spec``, ``substeps``: what it
+    was solved with; ``reachable``: the planner's finding that the target can be reached (the
+    touchdown within ``reach_tolerance``; a warm re-plan within ``replan_fallback_miss`` keeps
+    its warm start's finding); ``fallback``: "none", or "min_landing_error" when it flies to the
+    best reachable point (``ParafoilPlanner.plan``); ``solves``, ``solver_time_total_s``: the
+    planner's SCvx solves for it and their Clarabel time."""
 
     t: np.ndarray
     X: np.ndarray
