@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from . import dispersion, plots
+from . import dispersion, events, plots
 from .config import REFERENCE_POLICY
 from .results import RESULTS_FILE, TRAJECTORIES_FILE, load_trajectories, read_results, sort_results
 from .statistics import cell_name, failed_mask, summarize
@@ -38,6 +38,7 @@ def build_report(out_dir: str | Path) -> dict:
     n_samples = int(cfg.get("bootstrap_samples", 2000))
     seed = int(cfg.get("bootstrap_seed", 0))
     summary = summarize(df, n_samples, seed)
+    summary["guidance_events"] = events.count_events(df)
     if cfg.get("dispersions", "none") != "none":
         exact = dispersion.load_exact(out, None if base_seed is None else int(base_seed))
         summary["dispersion_study"] = dispersion.study_summary(df, exact, n_samples, seed)
@@ -174,6 +175,7 @@ def render_markdown(df: pd.DataFrame, summary: dict, cfg: dict, figures: list[st
     if "dispersion_study" in summary:
         lines += dispersion.markdown(summary["dispersion_study"], cfg.get("dispersions", "?"))
     lines += _paired_table(summary)
+    lines += events.markdown(summary.get("guidance_events", {}))
     lines += _cell_table(df, summary) + _failure_table(df)
     if figures:
         lines += ["", "## Figures", ""] + [f"![{Path(f).stem}]({f})" for f in figures]
