@@ -12,6 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import dispersions as disp
+from .actions import as_action
 from .core.dynamics import control_step
 from .core.frames import ned_to_enu
 from .core.layout import (
@@ -75,25 +76,6 @@ class RandomStart:
         check_range(self, "scale_low", 0.1, 10.0)
         check_range(self, "scale_high", self.scale_low, 10.0)
         check_range(self, "azimuth", 0.0, math.pi)
-
-
-def _as_action(action) -> np.ndarray:
-    """The action as a contiguous float64 (2,) array; ValueError unless 2 finite real numbers."""
-    if type(action) is np.ndarray and action.dtype.kind == "f":
-        a = np.ascontiguousarray(action, dtype=np.float64).reshape(-1)
-    else:
-        try:
-            arr = None if isinstance(action, (str, bytes, dict)) else np.asarray(action)
-        except (TypeError, ValueError):
-            arr = None
-        if arr is None or arr.dtype.kind not in "iuf":
-            raise ValueError(f"action = {action!r} is not an array of real numbers; allowed: (2,) = [left, right]")
-        a = np.ascontiguousarray(arr, dtype=np.float64).reshape(-1)
-    if a.shape != (2,):
-        raise ValueError(f"action has shape {np.shape(action)}; allowed: (2,) = [left, right] in [-1, 1]")
-    if not (math.isfinite(a[0]) and math.isfinite(a[1])):
-        raise ValueError(f"action = {action!r} contains NaN or inf; allowed: finite values in [-1, 1]")
-    return a
 
 
 @dataclass(frozen=True)
@@ -352,7 +334,7 @@ class TitanParafoilEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         if self._ended is not None:
             raise RuntimeError(f"the episode has ended ({self._ended} at t = {self._t:.3f} s); call reset() first")
-        a = _as_action(action)
+        a = as_action(action)
         self._ended = "stopped by an error"  # until this step completes
         obs = np.empty(self.observation_space.shape, dtype=np.float32)
         x_new, elapsed, touched, effort = self._advance(a, obs)
