@@ -11,8 +11,8 @@ import pandas as pd
 
 #: (summary key, policy_stats key, how an episode counts, the report's column title)
 EVENTS = (
-    ("target_unreachable", "target_reachable", lambda v: v is False, "target out of reach"),
-    ("min_landing_error", "fell_back_to_min_landing_error", lambda v: bool(v), "min-landing-error plan"),
+    ("target_unreachable", "target_reachable", lambda v: v is False, "a plan found the target out of reach"),
+    ("min_landing_error", "fell_back_to_min_landing_error", lambda v: bool(v), "flew a min-landing-error plan"),
     ("fallback_law", "fallback_law_used", lambda v: bool(v), "fallback law flew"),
     ("plan_failures", "plan_failures", lambda v: bool(v) and float(v) > 0, "a plan failed"),
 )
@@ -52,6 +52,10 @@ def markdown(events: dict[str, dict[str, int]]) -> list[str]:
     lines = [
         "",
         "## Guidance events (episodes)",
+        "",
+        "Episodes in which a plan found the target out of reach (its own start or a later gust; the "
+        "re-plans may still land on it), the planner flew a minimum-landing-error plan, the fallback "
+        "law flew, or a plan failed (the expert's `last_episode_stats`).",
         "",
         "| policy | episodes | " + " | ".join(titles) + " |",
         "|---|---|" + "---|" * len(titles),
