@@ -1,8 +1,8 @@
 """Committed reports reproduce: episodes re-flown with today's code give their rows exactly.
 
-The committed reports under docs/results/ were flown on the paper's eq. 27 atmosphere (the default
-until the Huygens atmosphere of issue 15); ``AtmosphereParams.paper()`` is that model where it
-exists. When the reports are re-made on another model, change ``_report_atmosphere``.
+Reports made before the Huygens atmosphere and the model-derived homing figures (issue 15) were
+flown on the paper's eq. 27 atmosphere (``AtmosphereParams.paper()``) with homing's hand-set
+figures; ``LEGACY`` lists those folders, and their rows are re-flown on that model.
 """
 
 from __future__ import annotations
@@ -22,18 +22,12 @@ ROWS = [
     ("titan_paper_grid", "titan", "homing", 1.0, 1.0, 0),
     ("titan_paper_grid", "titan", "unguided", 0.8, 1.0, 1),
     ("still_air_full_grid", "none", "homing", 1.2, 0.8, 0),
+    ("still_air_full_grid", "none", "expert", 1.1, 0.9, 0),
 ]
 
-
-def _report_atmosphere() -> AtmosphereParams:
-    paper = getattr(AtmosphereParams, "paper", None)
-    return paper() if paper is not None else AtmosphereParams()
-
-
-# The homing law of those reports planned on hand-set figures (now derived from the model, issue 15).
-REPORT_POLICY_KWARGS = {
-    "homing": {"glide_ratio_trim": 1.29, "glide_ratio_brakes": 1.11, "glide_ratio_turn": 1.10, "turn_radius": 28.0}
-}
+# The homing law of the legacy reports planned on hand-set figures (now derived from the model).
+LEGACY_HOMING = {"glide_ratio_trim": 1.29, "glide_ratio_brakes": 1.11, "glide_ratio_turn": 1.10, "turn_radius": 28.0}
+LEGACY = {"titan_paper_grid", "titan_full_grid"}
 
 
 def _same(a, b) -> bool:
@@ -53,10 +47,13 @@ def test_committed_row_is_reproduced_exactly(root, folder, wind, policy, r0, v0,
     ]
     assert len(want) == 1
     want = want.iloc[0]
-    env = gym.make(ENV_ID, wind=wind, max_time=200.0, atmosphere=_report_atmosphere())
+    legacy = folder in LEGACY
+    env_kw = {"atmosphere": AtmosphereParams.paper()} if legacy else {}
+    env = gym.make(ENV_ID, wind=wind, max_time=200.0, **env_kw)
     task = Task(policy, r0, v0, seed, episode_seed(0, r0, v0, seed), wind, 200.0, False)
     assert task.episode_seed == want["episode_seed"]
-    row, _ = run_episode(env, agents.load_policy(policy, env, **REPORT_POLICY_KWARGS.get(policy, {})), task)
+    policy_kw = LEGACY_HOMING if legacy and policy == "homing" else {}
+    row, _ = run_episode(env, agents.load_policy(policy, env, **policy_kw), task)
     diff = {c: (row[c], want[c]) for c in DETERMINISTIC_COLUMNS if not _same(row[c], want[c])}
     assert not diff, f"{folder} {policy} r0x{r0:g} v0x{v0:g} seed {seed}: (now, committed) {diff}"
 
