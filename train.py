@@ -2,6 +2,8 @@
 
     python train.py --agent residual --timesteps 500000 --seed 0 --n-envs 8 --wind titan --out runs/
     python train.py --agent residual --prior unguided --timesteps 2048 --n-envs 2   # a quick smoke run
+    python train.py --agent ppo --timesteps 600000 --seed 0          # PPO from scratch (native vector env)
+    python train.py --agent ppo --decision-interval 5 --features --shaping-gamma 0.99 --shaping-weight 1
     python train.py --agent ppo --resume runs/ppo_s0_20250101-120000 --timesteps 3000000
 
 Hyperparameters come from hyperparams/ppo.yml (rl-zoo3 format; entry TitanParafoil-v0 for ppo,
@@ -78,6 +80,33 @@ def build_parser() -> argparse.ArgumentParser:
         help="zero-residual env steps to fit the critic on before training (residual; 0: off)",
     )
     p.add_argument("--critic-warmup-epochs", type=int, default=10, help="fitting epochs of the critic warm-up")
+    p.add_argument(
+        "--decision-interval",
+        type=int,
+        default=None,
+        metavar="K",
+        help="ppo: act every K control steps (default: the YAML entry's env_wrapper, else 1)",
+    )
+    p.add_argument(
+        "--features",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="ppo: observe the target-relative features instead of the raw observation (default: the YAML's)",
+    )
+    p.add_argument(
+        "--shaping-gamma",
+        type=float,
+        default=None,
+        metavar="G",
+        help="ppo: potential-based shaping with discount G, the agent's gamma (default: the YAML's, else off)",
+    )
+    p.add_argument(
+        "--shaping-weight",
+        type=float,
+        default=None,
+        metavar="W",
+        help="ppo: shaping weight [1/m] on the horizontal distance (0: shaping off; default: the YAML's, else 1)",
+    )
     p.add_argument("--eval-freq", type=int, default=50_000, help="env steps between evaluations (0: off)")
     p.add_argument("--eval-episodes", type=int, default=13, help="episodes per evaluation (13 paper cells)")
     p.add_argument("--checkpoint-freq", type=int, default=100_000, help="env steps between checkpoints (0: off)")
@@ -86,7 +115,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--vec-env",
         choices=VEC_ENVS,
         default="auto",
-        help="training envs: auto (subproc for n-envs > 1, else dummy), subproc, dummy, ray (each env a Ray actor, "
+        help="training envs: auto (ppo: native; residual: subproc for n-envs > 1, else dummy), subproc, dummy, "
+        "ray (each env a Ray actor, "
         "on a running Ray instance or a local one), native (ppo only: the batched titan_env.vector env, "
         "where installed)",
     )
@@ -117,6 +147,10 @@ def parse_args(argv=None) -> TrainConfig:
         env_kwargs=parse_assignments(a.env_kwarg, "--env-kwarg"),
         critic_warmup_steps=a.critic_warmup_steps,
         critic_warmup_epochs=a.critic_warmup_epochs,
+        decision_interval=a.decision_interval,
+        features=a.features,
+        shaping_gamma=a.shaping_gamma,
+        shaping_weight=a.shaping_weight,
         eval_freq=a.eval_freq,
         eval_episodes=a.eval_episodes,
         checkpoint_freq=a.checkpoint_freq,

@@ -9,12 +9,19 @@ file                 content
 ``model.zip``        the SB3 PPO model (``model.save``)
 ``vecnormalize.pkl`` the VecNormalize statistics (observation mean/variance, clip)
 ``agent.json``       what the model needs around it: agent, observation size, normalisation
-                     on/off and, for the residual, residual_scale, prior, prior_kwargs
+                     on/off, the training options (``decision_interval``, ``features``,
+                     ``shaping_gamma``, ``shaping_weight``; absent in older files: the
+                     defaults 1, false, null, 1.0) and, for the residual, residual_scale,
+                     prior, prior_kwargs
 ==================== ====================================================================
 
 ``load_policy("ppo", env)`` and ``load_policy("residual", env)`` return :class:`LearnedPolicy`
 and :class:`LearnedResidualPolicy`: both take the *raw* env observation and apply the saved
-observation normalisation themselves (training off, statistics frozen).
+observation normalisation themselves (training off, statistics frozen). A PPO agent trained with
+``features`` computes them from the raw observation (``titan_env.wrappers.target_features``) and
+one trained with a decision interval k holds each action for k calls of ``predict`` (call
+``reset()`` at the start of each episode, or pass ``episode_start``), so it flies a plain
+``gym.make("TitanParafoil-v0")`` env. Shaping only changed the training reward.
 """
 
 from __future__ import annotations
@@ -22,9 +29,14 @@ from __future__ import annotations
 import json
 import logging
 import pickle
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from titan_env.core.layout import OBS_BASE_DIM
+from titan_env.core.validation import check_range
+from titan_env.wrappers import FEATURE_NAMES, TITAN_GRAVITY, target_features
 
 from .registry import load_policy
 from .residual import ACTION_DIM, check_residual_scale, compose_action, query_prior
@@ -36,6 +48,50 @@ MODEL_FILE = "model.zip"
 VECNORM_FILE = "vecnormalize.pkl"
 META_FILE = "agent.json"
 AGENTS = ("ppo", "residual")
+OPTION_KEYS = ("decision_interval", "features", "shaping_gamma", "shaping_weight")
+
+
+@dataclass(frozen=True)
+class TrainingOptions:
+    """The env's training options an agent was trained with (``titan_env.wrappers``): act every
+    ``decision_interval`` control steps, observe ``target_features`` when ``features``, potential-based
+    shaping with discount ``shaping_gamma`` (None: off) and ``shaping_weight`` [1/m]."""
+
+    decision_interval: int = 1
+    features: bool = False
+    shaping_gamma: float | None = None
+    shaping_weight: float = 1.0
+
+    def __post_init__(self) -> None:
+        k = self.decision_interval
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= 1000:
+            raise ValueError(f"decision_interval = {k!r}; allowed: an integer in [1, 1000] (control steps per action)")
+        if not isinstance(self.features, bool):
+            raise ValueError(f"features = {self.features!r}; allowed: true or false")
+        if self.shaping_gamma is not None:
+            check_range(self, "shaping_gamma", 0.0, 1.0, lo_open=True)
+        check_range(self, "shaping_weight", 0.0, 100.0)
+
+    @classmethod
+    def from_meta(cls, meta: dict, where: str = "agent.json") -> TrainingOptions:
+        """The options recorded in an ``agent.json`` dict (missing keys: the defaults)."""
+        try:
+            return cls(**{k: meta[k] for k in OPTION_KEYS if k in meta})
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{where}: {e}") from e
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in OPTION_KEYS}
+
+    def env_options(self) -> dict:
+        """Keywords of ``make_native_vec_env`` / ``with_training_options`` (shaping only when on)."""
+        shaping = self.shaping_gamma is not None and self.shaping_weight > 0
+        return dict(
+            decision_interval=self.decision_interval,
+            features=self.features,
+            shaping_gamma=self.shaping_gamma if shaping else None,
+            shaping_weight=self.shaping_weight,
+        )
 
 
 def save_agent(directory, model, vec_normalize, meta: dict) -> Path:
@@ -131,22 +187,38 @@ def _obs_dim(env) -> int | None:
 class LearnedPolicy:
     """A trained SB3 model with its frozen observation normalisation: raw env obs in, action out.
 
-    ``predict(obs, state=None, episode_start=None, deterministic=True)`` on (n,) or (k, n).
+    ``predict(obs, state=None, episode_start=None, deterministic=True)`` on (n,) or (m, n) raw
+    observations. With ``options.features`` the model sees ``target_features(obs, gravity)``; with
+    ``options.decision_interval`` k > 1 each row's action is computed on calls 0, k, 2k, ... of its
+    episode and held in between (``reset()`` or ``episode_start`` starts an episode; a change in the
+    batch size starts one for every row).
     """
 
-    def __init__(self, model, vec_normalize=None, meta: dict | None = None) -> None:
+    def __init__(
+        self,
+        model,
+        vec_normalize=None,
+        meta: dict | None = None,
+        options: TrainingOptions | None = None,
+        gravity: float = TITAN_GRAVITY,
+    ) -> None:
         self.model = model
         self.vec_normalize = vec_normalize
         self.meta = dict(meta or {})
+        self.options = options if options is not None else TrainingOptions()
+        self.gravity = float(gravity)
         self.obs_dim = int(model.observation_space.shape[0])
         if vec_normalize is not None and np.shape(vec_normalize.obs_rms.mean) != (self.obs_dim,):
             raise ValueError(
                 f"VecNormalize statistics have shape {np.shape(vec_normalize.obs_rms.mean)}; the model "
                 f"expects observations of shape ({self.obs_dim},)"
             )
+        self.raw_dim = raw_obs_dim(self.obs_dim, self.options.features)
+        self._held: np.ndarray | None = None  # (m, action) actions being held
+        self._count: np.ndarray | None = None  # (m,) calls since each row's last decision
 
     def reset(self) -> None:
-        pass
+        self._held = self._count = None
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
@@ -158,10 +230,43 @@ class LearnedPolicy:
             raise ValueError(f"observation of shape {obs.shape}; allowed: ({n},) or (k, {n})")
         return obs
 
+    def _act(self, raw: np.ndarray, deterministic: bool) -> np.ndarray:
+        x = target_features(raw, self.gravity) if self.options.features else raw
+        action, _ = self.model.predict(self.normalize(x), deterministic=deterministic)
+        return np.asarray(action, dtype=np.float32)
+
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        obs = self._check(observation, self.obs_dim)
-        action, _ = self.model.predict(self.normalize(obs), deterministic=deterministic)
-        return np.asarray(action, dtype=np.float32), state
+        obs = self._check(observation, self.raw_dim)
+        k = self.options.decision_interval
+        if k == 1:
+            return self._act(obs, deterministic), state
+        batch = obs[None] if obs.ndim == 1 else obs
+        m = batch.shape[0]
+        if self._count is None or self._count.shape[0] != m:
+            self._held, self._count = None, np.zeros(m, dtype=np.int64)
+        if episode_start is not None:
+            self._count[np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (m,))] = 0
+        due = self._count % k == 0
+        if self._held is None or due.all():
+            self._held = self._act(batch, deterministic).reshape(m, -1)
+        elif due.any():
+            self._held[due] = self._act(batch[due], deterministic).reshape(int(due.sum()), -1)
+        self._count += 1
+        action = self._held.copy()
+        return (action[0] if obs.ndim == 1 else action), state
+
+
+def raw_obs_dim(model_dim: int, features: bool) -> int:
+    """The raw env observation size of a model that sees ``model_dim`` entries (features or raw)."""
+    if not features:
+        return int(model_dim)
+    extra = int(model_dim) - len(FEATURE_NAMES)  # the wind-estimate features, if any
+    if extra not in (0, 2):
+        raise ValueError(
+            f"a features model of observation size {model_dim}; allowed: {len(FEATURE_NAMES)} or "
+            f"{len(FEATURE_NAMES) + 2} (with the wind estimate)"
+        )
+    return OBS_BASE_DIM + extra
 
 
 class LearnedResidualPolicy(LearnedPolicy):
@@ -214,6 +319,12 @@ def _load_normalization(d: Path, meta: dict):
     return None
 
 
+def _gravity(env) -> float:
+    """The env's gravity [m/s^2] (the features' energy uses it), Titan's when the env does not say."""
+    config = getattr(getattr(env, "unwrapped", None), "config", None)
+    return float(getattr(getattr(config, "atmosphere", None), "gravity", TITAN_GRAVITY))
+
+
 def _load(agent: str, env, path, device: str):
     d = _agent_dir(agent, path)
     if not d.is_dir():
@@ -223,24 +334,26 @@ def _load(agent: str, env, path, device: str):
             f"to models/{agent}/, or pass path=)"
         )
     meta = _read_meta(d, agent)
+    options = TrainingOptions.from_meta(meta, str(d / META_FILE))
     vn = _load_normalization(d, meta)
     model = _load_model(d / MODEL_FILE, device)
     n_env = _obs_dim(env) if env is not None else None
     n_model = int(model.observation_space.shape[0]) - (ACTION_DIM if agent == "residual" else 0)
+    n_model = raw_obs_dim(n_model, options.features)
     if n_env is not None and n_env != n_model:
         raise ValueError(
             f"{d / MODEL_FILE} expects env observations of size {n_model}; the env gives {n_env} "
             "(was it trained with another wind_estimate_noise setting?)"
         )
     logger.info("loaded %s agent from %s", agent, d)
-    return d, meta, model, vn
+    return d, meta, model, vn, options
 
 
 def load_ppo(env=None, path=None, device: str = "cpu") -> LearnedPolicy:
     """The PPO agent saved in ``path`` (a directory or one of its files ``model.zip``,
     ``vecnormalize.pkl``, ``agent.json``; default ``models/ppo/``)."""
-    _, meta, model, vn = _load("ppo", env, path, device)
-    return LearnedPolicy(model, vn, meta)
+    _, meta, model, vn, options = _load("ppo", env, path, device)
+    return LearnedPolicy(model, vn, meta, options, _gravity(env))
 
 
 def load_residual(env=None, path=None, prior=None, device: str = "cpu", **prior_kwargs) -> LearnedResidualPolicy:
@@ -251,7 +364,9 @@ def load_residual(env=None, path=None, prior=None, device: str = "cpu", **prior_
     (normally ``"expert"``, built with the recorded ``prior_kwargs`` so that it plans as it did in
     training; keywords given here replace them).
     """
-    d, meta, model, vn = _load("residual", env, path, device)
+    d, meta, model, vn, options = _load("residual", env, path, device)
+    if options != TrainingOptions():
+        raise ValueError(f"{d / META_FILE}: training options {options.as_dict()} on a residual; allowed: the defaults")
     scale = meta.get("residual_scale")
     try:
         scale = check_residual_scale(scale)

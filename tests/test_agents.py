@@ -17,7 +17,7 @@ import yaml
 
 import titan_env
 from agents import available_policies, load_policy, register_policy
-from agents.learned import LearnedResidualPolicy, load_vec_normalize, save_agent
+from agents.learned import MODELS_DIR, LearnedResidualPolicy, TrainingOptions, load_vec_normalize, save_agent
 from agents.residual import ResidualWrapper, compose_action
 from agents.training import ScenarioCycle, TrainConfig, parse_assignments, resolve_hyperparams, resume_files, train
 from agents.training.residual_ppo import critic_parameters, make_residual_ppo, warm_up_critic
@@ -183,7 +183,8 @@ def test_tiny_learn_writes_a_loadable_run(tmp_path, agent):
     assert record["resolved"]["env_kwargs"]["start"] == "random" and record["resolved"]["env_kwargs"]["wind"] == "titan"
     assert set(record["resolved"]["train_seeds"]).isdisjoint(record["resolved"]["eval_seeds"])
     meta = json.loads((run / "agent.json").read_text())
-    assert meta["num_timesteps"] == 256 and meta["obs_dim"] == (17 if agent == "residual" else 15)
+    # the ppo entry of hyperparams/ppo.yml trains on the target-relative features (10), the residual on obs + prior
+    assert meta["num_timesteps"] == 256 and meta["obs_dim"] == (17 if agent == "residual" else 10)
     env = gym.make(titan_env.ENV_ID, **SHORT)
     policy = load_policy(agent, env, path=run)
     obs, _ = env.reset(seed=0)
@@ -294,6 +295,11 @@ def test_load_missing_and_corrupt_files(tmp_path):
         ({"eval_freq": -1}, "eval_freq = -1"),
         ({"vec_env": "mpi"}, "vec_env = 'mpi'"),
         ({"torch_threads": 0}, "torch_threads = 0"),
+        ({"agent": "ppo", "decision_interval": 0}, "decision_interval = 0"),
+        ({"agent": "ppo", "features": "yes"}, "features = 'yes'"),
+        ({"agent": "ppo", "shaping_gamma": 1.5}, "shaping_gamma = 1.5"),
+        ({"agent": "ppo", "shaping_weight": -1.0}, "shaping_weight = -1.0"),
+        ({"agent": "residual", "decision_interval": 5}, "only for agent 'ppo'"),
     ],
 )
 def test_config_validation(kw, match):
@@ -548,3 +554,89 @@ def test_rl_zoo3_trains_on_the_yaml(tmp_path):
     saved = tmp_path / "ppo" / f"{titan_env.ENV_ID}_1"
     assert (saved / f"{titan_env.ENV_ID}.zip").is_file()
     assert (saved / titan_env.ENV_ID / "vecnormalize.pkl").is_file()
+
+
+# -- training options (decision interval, features, shaping) --------------------------------------
+
+
+def test_training_options_resolve_from_the_yaml_and_the_config(tmp_path):
+    hp = resolve_hyperparams(TrainConfig(agent="ppo"))
+    assert hp.options == TrainingOptions(5, True, hp.ppo_kwargs["gamma"], 1.0)  # the ppo entry's env_wrapper
+    hp = resolve_hyperparams(TrainConfig(agent="ppo", decision_interval=2, features=False, shaping_weight=0.0))
+    assert hp.options.env_options() == dict(decision_interval=2, features=False, shaping_gamma=None, shaping_weight=0)
+    assert resolve_hyperparams(TrainConfig(agent="residual")).options == TrainingOptions()
+    bad = tmp_path / "bad.yml"
+    bad.write_text("TitanParafoil-v0:\n  n_timesteps: 10\n  env_wrapper: [{some.Wrapper: {k: 2}}]\n")
+    with pytest.raises(ValueError, match="env_wrapper.*with_training_options"):
+        resolve_hyperparams(TrainConfig(agent="ppo", hyperparams_file=str(bad)))
+    import train as train_script
+
+    cfg = train_script.parse_args(
+        [
+            "--agent",
+            "ppo",
+            "--decision-interval",
+            "3",
+            "--no-features",
+            "--shaping-gamma",
+            "0.95",
+            "--shaping-weight",
+            "2",
+        ]
+    )
+    assert (cfg.decision_interval, cfg.features, cfg.shaping_gamma, cfg.shaping_weight) == (3, False, 0.95, 2.0)
+    assert train_script.parse_args(["--agent", "ppo"]).features is None  # the YAML's
+
+
+def test_ppo_with_options_flies_a_plain_env_holding_each_action(tmp_path):
+    from titan_env.wrappers import target_features
+
+    run = train(_config(tmp_path, "ppo", decision_interval=5, features=True, shaping_gamma=0.99, n_envs=2))
+    meta = json.loads((run / "agent.json").read_text())
+    assert TrainingOptions.from_meta(meta) == TrainingOptions(5, True, 0.99, 1.0)  # agent.json round trip
+    record = yaml.safe_load((run / "config.yaml").read_text())
+    assert (
+        record["resolved"]["training_options"]["decision_interval"] == 5 and record["resolved"]["vec_env"] == "native"
+    )
+    env = gym.make(titan_env.ENV_ID, **SHORT)  # plain: raw 15-entry observation, one control step per step
+    policy = load_policy("ppo", env, path=run)
+    obs, _ = env.reset(seed=1)
+    policy.reset()
+    observations, actions = [], []
+    for _ in range(11):
+        action, _ = policy.predict(obs)
+        observations.append(obs)
+        actions.append(action)
+        obs, *_ = env.step(action)
+
+    def decide(o):  # what the model itself says on the features of a raw observation
+        return policy.model.predict(policy.normalize(target_features(o)), deterministic=True)[0]
+
+    for start in (0, 5, 10):  # decisions at calls 0, 5, 10; held in between
+        np.testing.assert_allclose(actions[start], decide(observations[start]), atol=1e-6)
+    for i in range(1, 5):
+        np.testing.assert_array_equal(actions[i], actions[0])
+        np.testing.assert_array_equal(actions[5 + i], actions[5])
+    assert not np.allclose(decide(observations[4]), actions[0])  # a new decision would have differed
+    policy.reset()  # a new episode decides at once
+    np.testing.assert_allclose(policy.predict(observations[3])[0], decide(observations[3]), atol=1e-6)
+    policy.predict(observations[4])
+    a, _ = policy.predict(observations[7], episode_start=np.array([True]))
+    np.testing.assert_allclose(a, decide(observations[7]), atol=1e-6)
+    with pytest.raises(ValueError, match=r"allowed: \(15,\)"):
+        policy.predict(target_features(observations[0]))  # features are computed by the policy, not passed in
+
+
+def test_agent_json_without_training_options_still_loads(tmp_path):
+    _saved_ppo(tmp_path)  # agent.json without the option keys, as before they existed
+    policy = load_policy("ppo", None, path=tmp_path)
+    assert policy.options == TrainingOptions() and policy.raw_dim == 15
+    meta = json.loads((MODELS_DIR / "residual" / "agent.json").read_text())
+    assert not set(meta) & {"decision_interval", "features"}  # the shipped residual predates them
+    env = gym.make(titan_env.ENV_ID, **SHORT)
+    residual = load_policy("residual", env, prior="unguided")
+    obs, _ = env.reset(seed=0)
+    assert residual.predict(obs)[0].shape == (2,)
+    (tmp_path / "agent.json").write_text(json.dumps({"agent": "ppo", "obs_dim": 15, "decision_interval": 0}))
+    with pytest.raises(ValueError, match="decision_interval = 0"):
+        load_policy("ppo", None, path=tmp_path)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ast
 import inspect
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,21 +21,24 @@ import yaml
 import titan_env
 from titan_env.core.wind import WIND_NAMES
 
-from ..learned import AGENTS
+from ..learned import AGENTS, OPTION_KEYS, TrainingOptions
 from ..residual import DEFAULT_RESIDUAL_SCALE, RESIDUAL_ENV_ID, check_residual_scale
 
 ENV_IDS = {"ppo": titan_env.ENV_ID, "residual": RESIDUAL_ENV_ID}
+logger = logging.getLogger(__name__)
 HYPERPARAMS_FILE = Path(__file__).resolve().parents[2] / "hyperparams" / "ppo.yml"
 WINDS = WIND_NAMES
 STARTS = ("nominal", "random")
-# "auto": SubprocVecEnv when n_envs > 1, else DummyVecEnv; "ray": each env a Ray actor;
+# "auto": native for ppo, else SubprocVecEnv when n_envs > 1, else DummyVecEnv; "ray": each env a Ray actor;
 # "native": the batched vector env of titan_env.vector through agents.vec_adapter (ppo only)
 VEC_ENVS = ("auto", "subproc", "dummy", "ray", "native")
 MAX_SEED = 999_000  # training envs use seed + i (i < n_envs <= MAX_ENVS) < EVAL_SEED
 MAX_ENVS = 256
 EVAL_SEED = 1_000_000
 # keys of an rl-zoo3 entry that are not PPO arguments
-ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs")
+ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "env_wrapper")
+# the one env_wrapper the entries may name (rl-zoo3 calls it as wrapper(env, **kwargs)): the training options
+OPTIONS_WRAPPER = "titan_env.wrappers.with_training_options"
 
 
 def _is_int(v) -> bool:
@@ -59,10 +63,16 @@ class TrainConfig:
     env_kwargs: extra TitanParafoil-v0 options, over the YAML's ``env_kwargs``.
     critic_warmup_steps: env steps (all envs together) of zero-residual rollouts to fit the
         critic on before training (residual only; 0: off); critic_warmup_epochs: fitting epochs.
-    eval_freq, checkpoint_freq: every so many env steps (all envs together); 0: off.
+    decision_interval, features, shaping_gamma, shaping_weight: the training options
+        (:class:`~agents.learned.TrainingOptions`; ppo only); None: the YAML entry's
+        ``env_wrapper: [{titan_env.wrappers.with_training_options: {...}}]``, else the defaults
+        (1, False, no shaping, 1.0). ``shaping_weight = 0`` turns shaping off.
+    eval_freq, checkpoint_freq: every so many env steps (all envs together; with a decision
+        interval k an env step is one decision, k control steps); 0: off.
     eval_episodes: episodes per evaluation (13: each paper cell once).
     resume: a checkpoint zip, a run directory or a saved agent directory to continue from.
-    vec_env: "auto" (SubprocVecEnv when n_envs > 1, else DummyVecEnv), "subproc", "dummy", "ray"
+    vec_env: "auto" (ppo: "native"; residual: SubprocVecEnv when n_envs > 1, else DummyVecEnv),
+        "subproc", "dummy", "ray"
         (each training env a Ray actor; needs ``ray``, uses a running Ray instance or starts a
         local one) or "native" (ppo only: the batched ``titan_env.vector`` env through
         ``agents.vec_adapter``, where they are installed).
@@ -86,6 +96,10 @@ class TrainConfig:
     env_kwargs: dict = field(default_factory=dict)
     critic_warmup_steps: int = 0
     critic_warmup_epochs: int = 10
+    decision_interval: int | None = None
+    features: bool | None = None
+    shaping_gamma: float | None = None
+    shaping_weight: float | None = None
     eval_freq: int = 50_000
     eval_episodes: int = 13
     checkpoint_freq: int = 100_000
@@ -132,6 +146,10 @@ class TrainConfig:
             v = getattr(self, name)
             if not _is_int(v) or v < 1:
                 raise ValueError(f"{name} = {v!r}; allowed: an integer >= 1")
+        given = {k: getattr(self, k) for k in OPTION_KEYS if getattr(self, k) is not None}
+        TrainingOptions(**given)  # the values' ranges (ValueError naming the field)
+        if given and self.agent != "ppo":
+            raise ValueError(f"training options {given} with agent = {self.agent!r}; allowed: only for agent 'ppo'")
         if self.torch_threads is not None and (not _is_int(self.torch_threads) or self.torch_threads < 1):
             raise ValueError(f"torch_threads = {self.torch_threads!r}; allowed: None or an integer >= 1")
         if self.vec_env not in VEC_ENVS:
@@ -163,6 +181,7 @@ class Hyperparams:
     env_kwargs: dict
     residual_scale: float | None
     ppo_kwargs: dict  # PPO keywords, policy_kwargs and schedules parsed
+    options: TrainingOptions = TrainingOptions()
 
 
 def _ppo_arg_names() -> set[str]:
@@ -225,6 +244,38 @@ def _parse_normalize(value, where: str) -> dict | None:
     if unknown:
         raise ValueError(f"{where}: normalize has unknown key(s) {unknown}; allowed: {sorted(allowed)}")
     return dict(value)
+
+
+def _parse_env_wrapper(value, where: str) -> dict:
+    """The keywords of the training-options wrapper in an entry's ``env_wrapper`` (rl-zoo3's format: a
+    name, a {name: kwargs} mapping, or a list of one of them); {} when absent."""
+    if value is None:
+        return {}
+    items = value if isinstance(value, list) else [value]
+    allowed = f"a list with one {{{OPTIONS_WRAPPER}: {{key: value}}}}, keys {list(OPTION_KEYS)}"
+    if len(items) != 1:
+        raise ValueError(f"{where}: env_wrapper = {value!r}; allowed: {allowed}")
+    item = items[0]
+    name, kwargs = (item, {}) if isinstance(item, str) else (next(iter(item.items())) if len(item) == 1 else ("", {}))
+    if name != OPTIONS_WRAPPER or not isinstance(kwargs, dict) or set(kwargs) - set(OPTION_KEYS):
+        raise ValueError(f"{where}: env_wrapper = {value!r}; allowed: {allowed}")
+    return dict(kwargs)
+
+
+def resolve_options(config: TrainConfig, entry: dict, where: str) -> TrainingOptions:
+    """The training options: the entry's ``env_wrapper`` keywords, the TrainConfig's fields over them."""
+    kwargs = _parse_env_wrapper(entry.get("env_wrapper"), where)
+    kwargs.update({k: getattr(config, k) for k in OPTION_KEYS if getattr(config, k) is not None})
+    try:
+        options = TrainingOptions(**kwargs)
+    except ValueError as e:
+        raise ValueError(f"{where}: {e}") from e
+    if options != TrainingOptions() and config.agent != "ppo":
+        raise ValueError(f"{where}: training options {options.as_dict()}; allowed: only for agent 'ppo'")
+    gamma = entry.get("gamma", 0.99)
+    if options.env_options()["shaping_gamma"] not in (None, gamma):
+        logger.warning("%s: shaping_gamma %s differs from the agent's gamma %s", where, options.shaping_gamma, gamma)
+    return options
 
 
 def load_hyperparams(path, env_id: str) -> dict:
@@ -296,6 +347,7 @@ def resolve_hyperparams(config: TrainConfig) -> Hyperparams:
         env_kwargs=env_kwargs,
         residual_scale=scale,
         ppo_kwargs=ppo,
+        options=resolve_options(config, entry, where),
     )
 
 

@@ -10,6 +10,7 @@ import importlib.util
 import gymnasium as gym
 
 import titan_env
+from titan_env.wrappers import with_training_options
 
 from ..registry import load_policy
 from ..residual import ResidualWrapper
@@ -42,8 +43,9 @@ class ScenarioCycle(gym.Wrapper):
 
 class EnvFactory:
     """Builds one (picklable, for SubprocVecEnv) env: TitanParafoil-v0 with ``env_kwargs``,
-    optionally cycling through evaluation ``cells``, and for the residual wrapped with a fresh
-    prior ``load_policy(prior, env, **prior_kwargs)``."""
+    optionally cycling through evaluation ``cells``, with the training ``options`` (keywords of
+    ``with_training_options``), and for the residual wrapped with a fresh prior
+    ``load_policy(prior, env, **prior_kwargs)``."""
 
     def __init__(
         self,
@@ -53,22 +55,29 @@ class EnvFactory:
         prior_kwargs: dict | None = None,
         residual_scale: float | None = None,
         cells=None,
+        options: dict | None = None,
     ) -> None:
         self.agent, self.env_kwargs, self.prior = agent, dict(env_kwargs), prior
+        self.options = dict(options or {})
         self.prior_kwargs, self.residual_scale, self.cells = dict(prior_kwargs or {}), residual_scale, cells
 
     def __call__(self) -> gym.Env:
         env = gym.make(titan_env.ENV_ID, **self.env_kwargs)
         if self.cells is not None:
             env = ScenarioCycle(env, self.cells)
+        if self.options:
+            env = with_training_options(env, **self.options)
         if self.agent == "residual":
             prior = self.prior if not isinstance(self.prior, str) else load_policy(self.prior, env, **self.prior_kwargs)
             env = ResidualWrapper(env, prior, self.residual_scale)
         return env
 
 
-def _factory(config: TrainConfig, hp: Hyperparams, cells=None) -> EnvFactory:
-    return EnvFactory(config.agent, hp.env_kwargs, config.prior, config.prior_kwargs, hp.residual_scale, cells)
+def _factory(config: TrainConfig, hp: Hyperparams, cells=None, shaping: bool = True) -> EnvFactory:
+    options = hp.options.env_options()
+    if not shaping:
+        options["shaping_gamma"] = None
+    return EnvFactory(config.agent, hp.env_kwargs, config.prior, config.prior_kwargs, hp.residual_scale, cells, options)
 
 
 def _native_available() -> bool:
@@ -78,7 +87,12 @@ def _native_available() -> bool:
 def resolve_vec_env(config: TrainConfig, hp: Hyperparams) -> str:
     """The vector-env kind of the training envs ("auto" resolved); a kind that cannot run here
     raises ``ValueError``, before anything is written."""
-    kind = config.vec_env if config.vec_env != "auto" else ("subproc" if hp.n_envs > 1 else "dummy")
+    kind = config.vec_env
+    if kind == "auto":
+        if config.agent == "ppo" and _native_available():
+            kind = "native"
+        else:
+            kind = "subproc" if hp.n_envs > 1 else "dummy"
     if kind == "ray" and importlib.util.find_spec("ray") is None:
         raise ValueError("vec_env = 'ray' needs the ray package (pip install 'titan-parafoil[ray]')")
     if kind == "native":
@@ -96,11 +110,12 @@ def resolve_vec_env(config: TrainConfig, hp: Hyperparams) -> str:
 
 
 def make_native_env(config: TrainConfig, hp: Hyperparams):
-    """The ``hp.n_envs`` training envs as one batched native vector env (SB3 adapter, VecMonitor),
-    env ``i`` seeded ``config.seed + i`` at the first reset, as make_vec_env seeds the others."""
+    """The ``hp.n_envs`` training envs as one batched native vector env (SB3 adapter, VecMonitor)
+    with the training options, env ``i`` seeded ``config.seed + i`` at the first reset, as
+    make_vec_env seeds the others."""
     from agents.vec_adapter import make_native_vec_env
 
-    venv = make_native_vec_env(hp.n_envs, **hp.env_kwargs)
+    venv = make_native_vec_env(hp.n_envs, **hp.options.env_options(), **hp.env_kwargs)
     venv.seed(config.seed)
     return venv
 
@@ -128,15 +143,16 @@ def make_train_env(config: TrainConfig, hp: Hyperparams):
 
 
 def make_eval_env(config: TrainConfig, hp: Hyperparams, cells=None):
-    """One env cycling through ``cells`` (default the paper's 13), rewards unnormalised. Its
-    wrappers mirror the training env's (a VecMonitor beside the native env, whose batch is in one),
-    so that EvalCallback can copy the normalisation statistics over."""
+    """One env cycling through ``cells`` (default the paper's 13), rewards unnormalised, with the
+    training options but no shaping (its returns are the env's). Its wrappers mirror the training
+    env's (a VecMonitor beside the native env, whose batch is in one), so that EvalCallback can copy
+    the normalisation statistics over."""
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
 
     from titan_env import scenarios
 
-    factory = _factory(config, hp, cells if cells is not None else scenarios.paper_cells())
+    factory = _factory(config, hp, cells if cells is not None else scenarios.paper_cells(), shaping=False)
     if resolve_vec_env(config, hp) == "native":
         venv = VecMonitor(DummyVecEnv([factory]))
     else:

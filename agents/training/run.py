@@ -69,6 +69,7 @@ def agent_meta(config: TrainConfig, hp: Hyperparams, model) -> dict:
         "normalize": hp.normalize is not None,
         "num_timesteps": int(model.num_timesteps),
         "env_kwargs": _plain(hp.env_kwargs),
+        **_plain(hp.options.as_dict()),
     }
     if config.agent == "residual":
         meta.update(residual_scale=hp.residual_scale, prior=config.prior, prior_kwargs=_plain(config.prior_kwargs))
@@ -205,6 +206,7 @@ def run_record(config: TrainConfig, hp: Hyperparams, resume) -> dict:
             "normalize": _plain(hp.normalize),
             "env_kwargs": _plain(hp.env_kwargs),
             "residual_scale": hp.residual_scale,
+            "training_options": _plain(hp.options.as_dict()),
             "vec_env": resolve_vec_env(config, hp),
             "train_seeds": [config.seed + i for i in range(hp.n_envs)],
             "eval_seeds": [EVAL_SEED + j for j in range(min(config.eval_episodes, len(cells)))],
