@@ -15,17 +15,17 @@ TitanParafoil-v0:  # PPO from scratch: target-relative features (10), a decision
   # With decision_interval k one env step (n_timesteps, n_steps) is one decision = k control steps, and
   # gamma is per decision. shaping_gamma must equal gamma (Ng et al.'s F = gamma * Phi(s') - Phi(s)).
   n_envs: 32
-  n_timesteps: !!float 2e6
+  n_timesteps: !!float 2.2e6
   policy: 'MlpPolicy'
   normalize: "{'norm_obs': True, 'norm_reward': True}"
   n_steps: 256
-  batch_size: 1024
+  batch_size: 512
   gamma: 0.99
   gae_lambda: 0.95
   learning_rate: !!float 3e-4
   ent_coef: 0.0
   clip_range: 0.2
-  n_epochs: 5
+  n_epochs: 10
   max_grad_norm: 0.5
   vf_coef: 0.5
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]))"
