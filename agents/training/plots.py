@@ -25,6 +25,7 @@ def plot_training(run_dir: str | Path, out: str | Path | None = None) -> Path:
     if not progress.exists():
         raise ValueError(f"{progress} does not exist; allowed: a run directory written by train.py")
     df = pd.read_csv(progress)
+    k, shaped = _options(run)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     t = df["time/total_timesteps"]
     if "rollout/miss_distance" in df:
@@ -32,13 +33,14 @@ def plot_training(run_dir: str | Path, out: str | Path | None = None) -> Path:
     ev = run / "eval" / "evaluations.npz"
     if ev.exists():
         d = np.load(ev)
-        axes[1].plot(d["timesteps"], d["results"].mean(axis=1), "o-", label="held-out paper cells (mean)")
+        axes[1].plot(d["timesteps"], d["results"].mean(axis=1), "o-", label="held-out paper cells (mean, env reward)")
     if "rollout/ep_rew_mean" in df:
-        axes[1].plot(t, df["rollout/ep_rew_mean"], lw=1, alpha=0.7, label="training episodes")
+        label = "training episodes" + (" (shaped reward)" if shaped else "")
+        axes[1].plot(t, df["rollout/ep_rew_mean"], lw=1, alpha=0.7, label=label)
     axes[0].set_ylabel("miss distance [m]")
     axes[1].set_ylabel("episode reward")
     for ax in axes:
-        ax.set_xlabel("environment steps")
+        ax.set_xlabel("environment steps" if k == 1 else f"decisions (env steps of {k} control steps)")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(f"training curve: {run.name}")
@@ -47,6 +49,18 @@ def plot_training(run_dir: str | Path, out: str | Path | None = None) -> Path:
     fig.savefig(out, dpi=100)
     plt.close(fig)
     return out
+
+
+def _options(run: Path) -> tuple[int, bool]:
+    """(decision interval, shaping on) of the run's agent.json (or best/'s); (1, False) without one."""
+    import json
+
+    for meta in (run / "agent.json", run / "best" / "agent.json"):
+        if meta.is_file():
+            m = json.loads(meta.read_text())
+            shaped = m.get("shaping_gamma") is not None and bool(m.get("shaping_weight", 1.0))
+            return int(m.get("decision_interval", 1)), shaped
+    return 1, False
 
 
 def main(argv=None) -> None:
