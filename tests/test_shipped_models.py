@@ -44,16 +44,11 @@ def _untrained(policy):
 
 
 def ppo_passes(env, policy) -> bool:
-    """models/README.md's PPO row and docs/results: PPO from scratch beats unguided flight by ~44 m of
-    miss on average (227 vs 271 m, titan paper grid). Required here: >= 35 m better than unguided on the
-    same still-air starts (measured: 45.7 m trained; 21-34 m for six re-initialised networks)."""
-    if "unguided" not in _UNGUIDED:
-        _UNGUIDED["unguided"] = _misses(env, load_policy("unguided", env))
-    gain = _UNGUIDED["unguided"] - _misses(env, policy)
-    return float(gain.mean()) >= 35.0
-
-
-_UNGUIDED: dict[str, np.ndarray] = {}  # unguided flight is deterministic: fly its starts once
+    """models/README.md's PPO row: PPO from scratch (0.5 s decisions on its features, flying the plain env
+    through load_policy) lands within a few metres: held-out median 4.35 m on the titan full grid. Required
+    here: mean miss < 10 m on the four still-air starts (measured 3.84 m: 3.00, 6.30, 3.35, 2.72; the
+    re-initialised network 190 m)."""
+    return float(_misses(env, policy).mean()) < 10.0
 
 
 def residual_passes(env, policy) -> bool:

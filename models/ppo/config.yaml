@@ -1,62 +1,110 @@
 train_config:
   agent: ppo
-  timesteps: 1000000
-  seed: 0
-  n_envs: 2
+  timesteps: 2200000
+  seed: 2
+  n_envs: null
   wind: titan
   start: random
-  out: runs/
+  out: runs/ppo_seeds
   prior: expert
   prior_kwargs: {}
   residual_scale: null
-  hyperparams_file: /work/main/hyperparams/ppo.yml
+  hyperparams_file: /work/wt/ppo/hyperparams/ppo.yml
   hyperparams: {}
   env_kwargs: {}
   critic_warmup_steps: 0
   critic_warmup_epochs: 10
-  eval_freq: 50000
+  decision_interval: null
+  features: null
+  shaping_gamma: null
+  shaping_weight: null
+  eval_freq: 200000
   eval_episodes: 13
-  checkpoint_freq: 100000
+  checkpoint_freq: 500000
   resume: null
   vec_env: auto
-  progress_bar: true
+  progress_bar: false
   tensorboard: true
   device: cpu
   torch_threads: 1
   verbose: 0
 hyperparams:
-  n_envs: 8
-  n_timesteps: 3000000.0
+  n_envs: 32
+  n_timesteps: 2200000.0
   policy: MlpPolicy
   normalize: '{''norm_obs'': True, ''norm_reward'': True}'
-  n_steps: 1024
-  batch_size: 256
-  gamma: 0.999
-  gae_lambda: 0.98
+  n_steps: 256
+  batch_size: 512
+  gamma: 0.99
+  gae_lambda: 0.95
   learning_rate: 0.0003
   ent_coef: 0.0
   clip_range: 0.2
   n_epochs: 10
   max_grad_norm: 0.5
   vf_coef: 0.5
-  policy_kwargs: dict(log_std_init=-1, ortho_init=True, net_arch=dict(pi=[64, 64],
-    vf=[64, 64]))
+  policy_kwargs: dict(net_arch=dict(pi=[64, 64], vf=[64, 64]))
+  env_wrapper:
+  - titan_env.wrappers.with_training_options:
+      decision_interval: 5
+      features: true
+      shaping_gamma: 0.99
+      shaping_weight: 1.0
+  env_kwargs:
+    start: random
+    wind: titan
 resolved:
   env_id: TitanParafoil-v0
-  n_envs: 2
-  n_timesteps: 1000000
+  n_envs: 32
+  n_timesteps: 2200000
   policy: MlpPolicy
   normalize:
     norm_obs: true
     norm_reward: true
-    gamma: 0.999
+    gamma: 0.99
   env_kwargs:
-    wind: titan
     start: random
+    wind: titan
   residual_scale: null
+  training_options:
+    decision_interval: 5
+    features: true
+    shaping_gamma: 0.99
+    shaping_weight: 1.0
+  vec_env: native
   train_seeds:
-  - 0
-  - 1
+  - 2
+  - 3
+  - 4
+  - 5
+  - 6
+  - 7
+  - 8
+  - 9
+  - 10
+  - 11
+  - 12
+  - 13
+  - 14
+  - 15
+  - 16
+  - 17
+  - 18
+  - 19
+  - 20
+  - 21
+  - 22
+  - 23
+  - 24
+  - 25
+  - 26
+  - 27
+  - 28
+  - 29
+  - 30
+  - 31
+  - 32
+  - 33
   eval_seeds:
   - 1000000
   - 1000001
