@@ -1,11 +1,11 @@
 train_config:
   agent: ppo
-  timesteps: 2200000
+  timesteps: 4000000
   seed: 2
   n_envs: null
   wind: titan
   start: random
-  out: runs/ppo_seeds
+  out: runs/ppo_resumed
   prior: expert
   prior_kwargs: {}
   residual_scale: null
@@ -21,7 +21,7 @@ train_config:
   eval_freq: 200000
   eval_episodes: 13
   checkpoint_freq: 500000
-  resume: null
+  resume: runs/ppo_seeds/ppo_s2_20261215-194257
   vec_env: auto
   progress_bar: false
   tensorboard: true
@@ -56,7 +56,7 @@ hyperparams:
 resolved:
   env_id: TitanParafoil-v0
   n_envs: 32
-  n_timesteps: 2200000
+  n_timesteps: 4000000
   policy: MlpPolicy
   normalize:
     norm_obs: true
@@ -146,7 +146,7 @@ resolved:
     - 1.1
   - - 1.0
     - 1.2
-resumed_from: null
+resumed_from: runs/ppo_seeds/ppo_s2_20261215-194257/checkpoints/rl_model_2000000_steps.zip
 versions:
   stable_baselines3: 2.9.2
   torch: 2.13.0+cpu
