@@ -1,0 +1,77 @@
+"""Merge evaluation directories that flew the same grid, wind and seeds with different policies into
+one (a paired report), then rebuild its report: ``python -m benchmarks.merge_reports OUT DIR [DIR ...]``.
+
+Every directory must have the same grid, wind, seeds, base seed and time limit (checked); the rows
+are concatenated in the order given (a policy may appear in one directory only), the trajectories
+merged, and ``config.json`` records the policies and each source's command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from agents.evaluation import build_report, read_results
+
+SAME = ("grid", "wind", "seeds", "base_seed", "max_time", "dispersions")
+
+
+def merge(out: Path, sources: list[Path]) -> None:
+    cfgs = [json.loads((s / "config.json").read_text()) for s in sources]
+    first = cfgs[0]["config"]
+    for s, c in zip(sources[1:], cfgs[1:]):
+        diff = {k: (first.get(k), c["config"].get(k)) for k in SAME if first.get(k) != c["config"].get(k)}
+        if diff:
+            raise SystemExit(f"error: {s} differs from {sources[0]} in {diff}")
+    frames = [read_results(s / "results.csv") for s in sources]
+    policies: list[str] = []
+    for s, df in zip(sources, frames):
+        for p in dict.fromkeys(df["policy"]):
+            if p in policies:
+                raise SystemExit(f"error: policy {p!r} appears in more than one source ({s})")
+            policies.append(p)
+    out.mkdir(parents=True, exist_ok=True)
+    header = (sources[0] / "results.csv").read_text().splitlines()[0]
+    rows = []
+    for s in sources:
+        lines = (s / "results.csv").read_text().splitlines()
+        if lines[0] != header:
+            raise SystemExit(f"error: {s}/results.csv has other columns than {sources[0]}/results.csv")
+        rows += lines[1:]
+    (out / "results.csv").write_text("\n".join([header, *rows]) + "\n")
+    traj: dict[str, np.ndarray] = {}
+    for s in sources:
+        f = s / "trajectories.npz"
+        if f.exists():
+            with np.load(f) as z:
+                traj.update({k: z[k] for k in z.files})
+    np.savez_compressed(out / "trajectories.npz", **traj)
+    cfg = json.loads(json.dumps(cfgs[0]))
+    cfg["config"]["policies"] = policies
+    cfg["result_fields"]["policies"] = policies
+    cfg["config"]["command"] = " ; ".join(c["config"]["command"] for c in cfgs)
+    cfg["merged_from"] = [{"dir": str(s), "command": c["config"]["command"]} for s, c in zip(sources, cfgs)]
+    (out / "config.json").write_text(json.dumps(cfg, indent=2))
+    n = len(pd.concat(frames))
+    build_report(out)
+    print(f"merged {n} rows of {policies} into {out}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("out", type=Path)
+    ap.add_argument("sources", type=Path, nargs="+")
+    a = ap.parse_args(argv)
+    if a.out.exists() and any(a.out.iterdir()):
+        ap.error(f"{a.out} exists and is not empty; allowed: a new or empty directory")
+    merge(a.out, a.sources)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
