@@ -17,15 +17,21 @@ import numpy as np
 import pandas as pd
 
 from agents.evaluation import build_report, read_results
+from agents.evaluation.results import COLUMNS, format_row, scan_results
 
 SAME = ("grid", "wind", "seeds", "base_seed", "max_time", "dispersions")
+DEFAULTS = {"dispersions": "none"}  # a directory written before the option existed
 
 
-def merge(out: Path, sources: list[Path]) -> None:
+def merge(out: Path, sources: list[Path], order: list[str] | None = None) -> None:
     cfgs = [json.loads((s / "config.json").read_text()) for s in sources]
     first = cfgs[0]["config"]
     for s, c in zip(sources[1:], cfgs[1:]):
-        diff = {k: (first.get(k), c["config"].get(k)) for k in SAME if first.get(k) != c["config"].get(k)}
+
+        def get(cfg, k):
+            return cfg.get(k, DEFAULTS.get(k))
+
+        diff = {k: (get(first, k), get(c["config"], k)) for k in SAME if get(first, k) != get(c["config"], k)}
         if diff:
             raise SystemExit(f"error: {s} differs from {sources[0]} in {diff}")
     frames = [read_results(s / "results.csv") for s in sources]
@@ -36,14 +42,12 @@ def merge(out: Path, sources: list[Path]) -> None:
                 raise SystemExit(f"error: policy {p!r} appears in more than one source ({s})")
             policies.append(p)
     out.mkdir(parents=True, exist_ok=True)
-    header = (sources[0] / "results.csv").read_text().splitlines()[0]
-    rows = []
-    for s in sources:
-        lines = (s / "results.csv").read_text().splitlines()
-        if lines[0] != header:
-            raise SystemExit(f"error: {s}/results.csv has other columns than {sources[0]}/results.csv")
-        rows += lines[1:]
-    (out / "results.csv").write_text("\n".join([header, *rows]) + "\n")
+    # rows re-written in today's layout (a legacy header without the dispersion column is read as such)
+    with open(out / "results.csv", "w", encoding="utf-8", newline="") as f:
+        f.write(",".join(COLUMNS) + "\r\n")
+        for s in sources:
+            for row in scan_results(s / "results.csv").rows:
+                f.write(format_row(row))
     traj: dict[str, np.ndarray] = {}
     for s in sources:
         f = s / "trajectories.npz"
@@ -52,6 +56,11 @@ def merge(out: Path, sources: list[Path]) -> None:
                 traj.update({k: z[k] for k in z.files})
     np.savez_compressed(out / "trajectories.npz", **traj)
     cfg = json.loads(json.dumps(cfgs[0]))
+    if order:
+        missing = sorted(set(policies) ^ set(order))
+        if missing:
+            raise SystemExit(f"error: --order {order} must list the merged policies {policies}")
+        policies = list(order)
     cfg["config"]["policies"] = policies
     cfg["result_fields"]["policies"] = policies
     cfg["config"]["command"] = " ; ".join(c["config"]["command"] for c in cfgs)
@@ -66,10 +75,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out", type=Path)
     ap.add_argument("sources", type=Path, nargs="+")
+    ap.add_argument("--order", default="", help="comma-separated policy order of the report (default: as merged)")
     a = ap.parse_args(argv)
     if a.out.exists() and any(a.out.iterdir()):
         ap.error(f"{a.out} exists and is not empty; allowed: a new or empty directory")
-    merge(a.out, a.sources)
+    merge(a.out, a.sources, [p for p in a.order.split(",") if p] or None)
     return 0
 
 
