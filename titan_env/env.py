@@ -41,6 +41,17 @@ class NumericalError(RuntimeError):
     """The simulated state became non-finite; the message carries the time and the last state."""
 
 
+def upwind_heading_error(x: np.ndarray, w_enu: np.ndarray) -> float:
+    """Angle [rad] between the ground track of state ``x`` (15,) and the upwind direction of the wind
+    ``w_enu`` (3,) [m/s]; NaN in still air or without horizontal motion."""
+    v_e, v_n = x[4], x[3]
+    if math.hypot(w_enu[0], w_enu[1]) > 1e-9 and math.hypot(v_e, v_n) > 1e-9:
+        track = math.atan2(v_e, v_n)
+        upwind = math.atan2(-w_enu[0], -w_enu[1])
+        return abs((track - upwind + math.pi) % (2 * math.pi) - math.pi)
+    return float("nan")
+
+
 @dataclass(frozen=True)
 class RewardWeights:
     """Reward weights.
@@ -435,13 +446,7 @@ class TitanParafoilEnv(gym.Env):
     def _touchdown_info(self, miss: float, speed: float) -> dict:
         x = self._x
         w = self._cur_wind
-        v_e, v_n = x[4], x[3]
-        if math.hypot(w[0], w[1]) > 1e-9 and math.hypot(v_e, v_n) > 1e-9:
-            track = math.atan2(v_e, v_n)
-            upwind = math.atan2(-w[0], -w[1])
-            err = abs((track - upwind + math.pi) % (2 * math.pi) - math.pi)
-        else:
-            err = float("nan")
+        err = upwind_heading_error(x, w)
         return {
             "miss_distance": miss,
             "touchdown_speed": speed,

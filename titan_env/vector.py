@@ -76,7 +76,7 @@ from .core.dynamics import N_PARAMS
 from .core.frames import ned_to_enu
 from .core.layout import OBS_BASE_DIM, OBS_WIND, R_N, STATE_DIM
 from .core.wind import ConstantWind, NoWind, TitanWind, wind_sample
-from .env import TOUCHDOWN_TOLERANCE, NumericalError, TitanParafoilEnv
+from .env import TOUCHDOWN_TOLERANCE, NumericalError, TitanParafoilEnv, upwind_heading_error
 
 #: With ``parallel=None``, from this many envs on the env times its threaded kernel against the serial one.
 PARALLEL_MIN_ENVS = 8
@@ -449,13 +449,7 @@ class TitanParafoilVectorEnv(VectorEnv):
         _, w_miss, w_speed = self._weights[i]
         reward -= w_miss * miss + w_speed * speed
         w = self._wind[i]
-        v_e, v_n = x[4], x[3]
-        if math.hypot(w[0], w[1]) > 1e-9 and math.hypot(v_e, v_n) > 1e-9:
-            track = math.atan2(v_e, v_n)
-            upwind = math.atan2(-w[0], -w[1])
-            err = abs((track - upwind + math.pi) % (2 * math.pi) - math.pi)
-        else:
-            err = float("nan")
+        err = upwind_heading_error(x, w)
         td = {
             "miss_distance": miss,
             "touchdown_speed": speed,
