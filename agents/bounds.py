@@ -10,7 +10,7 @@ from flying a vehicle it does not know (``evaluate.py --dispersions titan``).
 
 from __future__ import annotations
 
-from agents.expert import SCvxExpert
+from agents.expert import SCvxExpert, simulator_env
 
 
 class _TrueModelView:
@@ -38,14 +38,7 @@ class TrueModelExpert(SCvxExpert):
     """
 
     def __init__(self, env, *args, **kwargs) -> None:
-        from titan_env.env import TitanParafoilEnv
-
-        base = env.unwrapped if hasattr(env, "unwrapped") else env
-        if not isinstance(base, TitanParafoilEnv):
-            raise ValueError(
-                f"TrueModelExpert: env {env!r} has no simulator model to read; allowed: a "
-                "TitanParafoil env (or a wrapper of one)"
-            )
+        base = simulator_env(env, "TrueModelExpert", "model")
         super().__init__(env, *args, **kwargs)
         self._view = _TrueModelView(base)
 

@@ -359,6 +359,19 @@ class SCvxExpert:
         return a
 
 
+def simulator_env(env, who: str, what: str):
+    """The TitanParafoil env under ``env`` (itself or ``env.unwrapped``), for the analysis bounds that
+    read the simulator's truth; ValueError naming ``who`` and ``what`` otherwise."""
+    from titan_env.env import TitanParafoilEnv
+
+    base = env.unwrapped if hasattr(env, "unwrapped") else env
+    if not isinstance(base, TitanParafoilEnv):
+        raise ValueError(
+            f"{who}: env {env!r} has no simulator {what} to read; allowed: a TitanParafoil env (or a wrapper of one)"
+        )
+    return base
+
+
 class TrueWindExpert(SCvxExpert):
     """The SCvx expert told the simulator's current wind instead of estimating it: an analysis
     bound, **not a policy to deploy** (it reads hidden state; ``load_policy("expert-true-wind", env)``).
@@ -374,14 +387,7 @@ class TrueWindExpert(SCvxExpert):
     """
 
     def __init__(self, env, *args, **kwargs) -> None:
-        from titan_env.env import TitanParafoilEnv
-
-        base = env.unwrapped if hasattr(env, "unwrapped") else env
-        if not isinstance(base, TitanParafoilEnv):
-            raise ValueError(
-                f"TrueWindExpert: env {env!r} has no simulator wind to read; allowed: a "
-                "TitanParafoil env (or a wrapper of one)"
-            )
+        simulator_env(env, "TrueWindExpert", "wind")
         super().__init__(env, *args, **kwargs)
 
     def _estimate_wind(self, ep: _Episode, x: np.ndarray, base, dt: float, nsub: int, first: bool) -> None:

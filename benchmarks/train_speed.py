@@ -68,7 +68,14 @@ def main(argv=None) -> int:
             progress_bar=False,
             tensorboard=False,
             torch_threads=a.torch_threads or None,
-        )
+            # both agents on the raw task and the same kind of vector env: PPO's training options
+            # (0.5 s decisions, features, shaping) and its native vector env would change what a step is
+            **(
+                {"decision_interval": 1, "features": False, "shaping_weight": 0.0,
+                 "vec_env": "subproc" if a.n_envs > 1 else "dummy"}
+                if agent == "ppo" else {}
+            ),
+        )  # fmt: skip
         hp = resolve_hyperparams(cfg)
         set_torch_threads(cfg.torch_threads)
         env = make_train_env(cfg, hp)
