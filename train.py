@@ -29,6 +29,7 @@ from agents.training import (
     train,
 )
 from titan_env.core.warmup import ensure_compiled
+from titan_env.dispersions import DISPERSION_PRESETS
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,6 +40,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: the YAML's n_envs)")
     p.add_argument("--wind", choices=WINDS, default="titan", help="wind of the training and evaluation envs")
     p.add_argument("--start", choices=STARTS, default="random", help="training start distribution")
+    p.add_argument(
+        "--dispersions",
+        choices=list(DISPERSION_PRESETS),
+        default="none",
+        help="model dispersions of the training and evaluation envs (domain randomisation; default: none)",
+    )
     p.add_argument("--out", default="runs", help="parent directory of the run directory")
     p.add_argument(
         "--prior",
@@ -138,6 +145,7 @@ def parse_args(argv=None) -> TrainConfig:
         n_envs=a.n_envs,
         wind=a.wind,
         start=a.start,
+        dispersions=a.dispersions,
         out=a.out,
         prior=a.prior,
         prior_kwargs=parse_assignments(a.prior_kwarg, "--prior-kwarg"),

@@ -251,6 +251,10 @@ def test_hyperparams_resolution_and_errors(tmp_path):
     assert hp.env_kwargs == {"wind": "titan", "start": "random"}
     ppo = resolve_hyperparams(TrainConfig(agent="ppo"))
     assert ppo.n_timesteps > 0 and "residual_scale" not in ppo.env_kwargs
+    dr = resolve_hyperparams(TrainConfig(agent="ppo", dispersions="titan", env_kwargs={"reward": {"miss": 2.0}}))
+    assert dr.env_kwargs == {"wind": "titan", "start": "random", "dispersions": "titan", "reward": {"miss": 2.0}}
+    with pytest.raises(ValueError, match=r"dispersions = 'titanic' is unknown; allowed: \['none', 'titan'\]"):
+        TrainConfig(agent="ppo", dispersions="titanic")
     with pytest.raises(ValueError, match="unknown hyperparameter.*learning_rat"):
         resolve_hyperparams(TrainConfig(agent="ppo", hyperparams={"learning_rat": 1e-3}))
     with pytest.raises(ValueError, match="unknown option"):

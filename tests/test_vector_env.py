@@ -379,3 +379,33 @@ def test_construction_errors():
         TitanParafoilVectorEnv(num_envs=1, windd="titan")
     with pytest.raises(RuntimeError, match="reset"):
         TitanParafoilVectorEnv(num_envs=1).step(np.zeros((1, 2)))
+
+
+def test_reward_weights_given_as_a_mapping_reach_every_env():
+    """``reward={"touchdown_speed": w}`` (as a YAML or JSON config gives it) weighs the terminal term
+    in the batch exactly as in the single env; a per-env reset option overrides it for that env."""
+    weights = {"touchdown_speed": 2.0}
+    native, sync = _pair(2, reward=weights, **SHORT)
+    counts = _run_pair(native, sync, 160, seed=[3, 4], options=[None, {"reward": {"miss": 0.5}}])
+    assert counts["terminated"] >= 2, counts
+
+
+def test_a_reward_mapping_sets_only_its_fields_and_refuses_unknown_ones():
+    env = gym.make(ENV_ID, reward={"touchdown_speed": 2.0})
+    w = env.unwrapped.config.reward
+    assert (w.touchdown_speed, w.miss, w.control_effort) == (2.0, 1.0, 0.01)
+    terminal = {}
+    for name, kwargs in (("default", {}), ("weighted", {"reward": {"touchdown_speed": 2.0}})):
+        e = gym.make(ENV_ID, wind="none", **SHORT, **kwargs)
+        e.reset(seed=0)
+        while True:
+            _, r, term, trunc, info = e.step(np.zeros(2, np.float32))
+            if term or trunc:
+                break
+        terminal[name] = (r, info["touchdown_speed"])
+    (r0, speed), (r1, _) = terminal["default"], terminal["weighted"]
+    assert r1 - r0 == pytest.approx(-(2.0 - 0.1) * speed, rel=1e-9)
+    with pytest.raises(ValueError, match=r"reward: unknown field\(s\) \['speed'\]; allowed"):
+        gym.make(ENV_ID, reward={"speed": 2.0})
+    with pytest.raises(ValueError, match="touchdown_speed"):
+        gym.make(ENV_ID, reward={"touchdown_speed": -1.0})

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -136,11 +137,33 @@ class EnvConfig:
 
     @classmethod
     def from_kwargs(cls, base: EnvConfig | None = None, **kwargs) -> EnvConfig:
+        """``base`` (or the defaults) with ``kwargs`` replaced. A parameter group (``reward``,
+        ``vehicle``, ``aero``, ``atmosphere``, ``integrator``, ``random_start``) may be given as a
+        mapping of some of its fields, e.g. ``reward={"touchdown_speed": 1.0}``: the other fields
+        keep ``base``'s values (JSON and YAML configs can then set them)."""
         allowed = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(kwargs) - allowed)
         if unknown:
             raise ValueError(f"unknown option(s) {unknown}; allowed: {sorted(allowed)}")
+        start = base if base is not None else cls()
+        groups = {name: getattr(start, name) for name in _PARAMETER_GROUPS}
+        for name, value in kwargs.items():
+            if name in groups and isinstance(value, Mapping):
+                kwargs[name] = _group_from_mapping(name, groups[name], value)
         return dataclasses.replace(base, **kwargs) if base is not None else cls(**kwargs)
+
+
+_PARAMETER_GROUPS = ("random_start", "vehicle", "aero", "atmosphere", "integrator", "reward")
+
+
+def _group_from_mapping(name: str, current, mapping: Mapping):
+    """``current`` (a parameter dataclass) with the fields in ``mapping`` replaced; unknown field
+    names raise ``ValueError``."""
+    fields = {f.name for f in dataclasses.fields(current)}
+    unknown = sorted(set(mapping) - fields)
+    if unknown:
+        raise ValueError(f"{name}: unknown field(s) {unknown}; allowed: {sorted(fields)}")
+    return dataclasses.replace(current, **dict(mapping))
 
 
 class TitanParafoilEnv(gym.Env):
@@ -189,7 +212,9 @@ class TitanParafoilEnv(gym.Env):
     ## Reward
     Every step: ``-w_u (delta_s^2 + delta_a^2) dt`` on the commanded brakes. At touchdown, in
     addition: ``-w_miss * miss_distance - w_speed * touchdown_speed``. Defaults (``RewardWeights``):
-    w_u = 0.01 1/s, w_miss = 1 1/m, w_speed = 0.1 s/m.
+    w_u = 0.01 1/s, w_miss = 1 1/m, w_speed = 0.1 s/m. ``reward=RewardWeights(...)`` or a mapping
+    of some of its fields (``reward={"touchdown_speed": 2.0}``) changes them; so do mappings for the
+    other parameter groups (``vehicle``, ``aero``, ``atmosphere``, ``integrator``, ``random_start``).
 
     ## Starting state
     The base start is ``r0`` as given (ENU), else r0 = r0_scale * [9, -7, 183] m; likewise ``v0``,

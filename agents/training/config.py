@@ -20,6 +20,7 @@ import yaml
 
 import titan_env
 from titan_env.core.wind import WIND_NAMES
+from titan_env.dispersions import DISPERSION_PRESETS
 
 from ..learned import AGENTS, OPTION_KEYS, TrainingOptions
 from ..residual import DEFAULT_RESIDUAL_SCALE, RESIDUAL_ENV_ID, check_residual_scale
@@ -55,6 +56,9 @@ class TrainConfig:
     seed: training envs are seeded seed + i; torch and SB3 with ``seed``. In [0, 999000).
     n_envs: parallel training envs; None: the YAML's ``n_envs``.
     wind, start: env options of the training envs (evaluation always uses start="nominal").
+    dispersions: the env's model dispersions preset (``titan_env.dispersions.DISPERSION_PRESETS``)
+        of the training and evaluation envs (domain randomisation: each episode flies a model drawn
+        from its seed); "none" flies the exact model.
     out: parent directory of the run directory.
     prior, prior_kwargs: the residual's prior, ``load_policy(prior, env, **prior_kwargs)``
         (e.g. the expert with a cheaper planning setting).
@@ -87,6 +91,7 @@ class TrainConfig:
     n_envs: int | None = None
     wind: str = "titan"
     start: str = "random"
+    dispersions: str = "none"
     out: str = "runs"
     prior: str = "expert"
     prior_kwargs: dict = field(default_factory=dict)
@@ -124,6 +129,8 @@ class TrainConfig:
             raise ValueError(f"wind = {self.wind!r} is unknown; allowed: {WINDS}")
         if self.start not in STARTS:
             raise ValueError(f"start = {self.start!r} is unknown; allowed: {STARTS}")
+        if self.dispersions not in DISPERSION_PRESETS:
+            raise ValueError(f"dispersions = {self.dispersions!r} is unknown; allowed: {list(DISPERSION_PRESETS)}")
         if not isinstance(self.out, (str, Path)) or not str(self.out):
             raise ValueError(f"out = {self.out!r}; allowed: a directory path")
         if not isinstance(self.prior, str) or not self.prior:
@@ -296,7 +303,7 @@ def load_hyperparams(path, env_id: str) -> dict:
 def resolve_hyperparams(config: TrainConfig) -> Hyperparams:
     """The YAML entry of ``config.env_id`` with ``config.hyperparams`` over it, then the fields of
     ``config`` over that: n_envs, timesteps, residual_scale; env options in the order YAML
-    ``env_kwargs`` < ``wind``/``start`` < ``config.env_kwargs``."""
+    ``env_kwargs`` < ``wind``/``start``/``dispersions`` < ``config.env_kwargs``."""
     where = f"{config.hyperparams_file} [{config.env_id}]"
     entry = load_hyperparams(config.hyperparams_file, config.env_id)
     entry.update(config.hyperparams)
@@ -336,6 +343,8 @@ def resolve_hyperparams(config: TrainConfig) -> Hyperparams:
     elif scale is not None:
         raise ValueError(f"{where}: residual_scale is set for agent 'ppo'; allowed: only for 'residual'")
     env_kwargs.update(wind=config.wind, start=config.start)
+    if config.dispersions != "none":  # only when set, so that the runs made before it resume unchanged
+        env_kwargs["dispersions"] = config.dispersions
     env_kwargs.update(config.env_kwargs)  # explicit env options win
     titan_env.EnvConfig.from_kwargs(None, **env_kwargs)  # validates names and values now, not in a worker
     return Hyperparams(
