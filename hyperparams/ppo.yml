@@ -3,7 +3,8 @@
 #
 # Episodes last ~800 control steps (dt = 0.1 s) and the env's reward is dominated by the terminal miss
 # distance. The residual keeps gamma close to 1 (0.999^800 ~ 0.45); PPO from scratch decides every 5 control
-# steps (~160 decisions an episode) and learns from potential-based shaping on the distance to the target.
+# steps (~160 decisions an episode) and learns from potential-based shaping on the distance to the target,
+# with a heavier touchdown-speed term.
 #
 # env_kwargs go to the env (TitanParafoil-v0 options; for the residual also residual_scale).
 # train.py sets start and wind from --start/--wind (defaults "random" and "titan", the values
@@ -15,7 +16,7 @@ TitanParafoil-v0:  # PPO from scratch: target-relative features (10), a decision
   # With decision_interval k one env step (n_timesteps, n_steps) is one decision = k control steps, and
   # gamma is per decision. shaping_gamma must equal gamma (Ng et al.'s F = gamma * Phi(s') - Phi(s)).
   n_envs: 32
-  n_timesteps: !!float 2.2e6
+  n_timesteps: !!float 4e6
   policy: 'MlpPolicy'
   normalize: "{'norm_obs': True, 'norm_reward': True}"
   n_steps: 256
@@ -37,9 +38,13 @@ TitanParafoil-v0:  # PPO from scratch: target-relative features (10), a decision
         features: true
         shaping_gamma: 0.99
         shaping_weight: 1.0
+  # The touchdown-speed weight of the training reward is 2 s/m instead of the env's 0.1 (the evaluation
+  # flies the env's default reward): PPO learns to hold the brakes into touchdown, as the expert does.
   env_kwargs:
     start: random
     wind: titan
+    reward:
+      touchdown_speed: 2.0
 
 TitanParafoilResidual-v0:  # residual on the SCvx expert: env observation + expert action (17)
   n_envs: 8

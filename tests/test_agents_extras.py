@@ -114,12 +114,16 @@ def test_env_layer_imports_nothing_above_it():
 def test_zoo_entry_trains_the_task_train_py_trains():
     from agents.training import HYPERPARAMS_FILE, load_hyperparams
 
-    for agent, env_id in (("ppo", titan_env.ENV_ID), ("residual", "TitanParafoilResidual-v0")):
+    base = {"start": "random", "wind": "titan"}
+    ppo_reward = {"reward": {"touchdown_speed": 2.0}}  # PPO's heavier touchdown-speed term (hyperparams/ppo.yml)
+    for agent, env_id, want in (
+        ("ppo", titan_env.ENV_ID, {**base, **ppo_reward}),
+        ("residual", "TitanParafoilResidual-v0", base),
+    ):
         entry = load_hyperparams(HYPERPARAMS_FILE, env_id)
         written = {k: v for k, v in entry["env_kwargs"].items() if k != "residual_scale"}
-        assert (
-            written == resolve_hyperparams(TrainConfig(agent=agent)).env_kwargs == {"start": "random", "wind": "titan"}
-        )
+        assert written == resolve_hyperparams(TrainConfig(agent=agent)).env_kwargs == want
+        gym.make(titan_env.ENV_ID, **written)  # the YAML's env_kwargs are valid gym.make keywords as written
 
 
 @pytest.mark.slow

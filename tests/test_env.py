@@ -122,7 +122,9 @@ def test_actions_are_clipped_and_nan_raises():
         ({"r0": [0, 0, -5]}, "r0"),
         ({"v0": [1, 2]}, "v0"),
         ({"max_time": float("nan")}, "max_time"),
-        ({"reward": {"miss": 1}}, "reward"),
+        ({"reward": {"mis": 1}}, r"reward: unknown field\(s\) \['mis'\]"),
+        ({"reward": 3}, "reward = 3; allowed: a RewardWeights"),
+        ({"aero": {"CL0": float("nan")}}, "CL0"),
     ],
 )
 def test_bad_options_raise_clear_errors(kwargs, match):

@@ -45,9 +45,9 @@ def _untrained(policy):
 
 def ppo_passes(env, policy) -> bool:
     """models/README.md's PPO row: PPO from scratch (0.5 s decisions on its features, flying the plain env
-    through load_policy) lands within a few metres: held-out median 3.89 m on the titan full grid. Required
-    here: mean miss < 5 m on the four still-air starts (measured 1.55 m: 0.94, 3.06, 0.95, 1.25; the
-    re-initialised network 189 m)."""
+    through load_policy) lands within a few metres: held-out median 4.11 m on the titan full grid. Required
+    here: mean miss < 5 m on the four still-air starts (measured 2.20 m: 1.41, 3.50, 1.74, 2.14; the
+    re-initialised network 215 m)."""
     return float(_misses(env, policy).mean()) < 5.0
 
 

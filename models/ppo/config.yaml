@@ -1,17 +1,20 @@
 train_config:
   agent: ppo
   timesteps: 4000000
-  seed: 2
+  seed: 1
   n_envs: null
   wind: titan
   start: random
-  out: runs/ppo_resumed
+  dispersions: none
+  out: runs/ppo_td
   prior: expert
   prior_kwargs: {}
   residual_scale: null
-  hyperparams_file: /work/wt/ppo/hyperparams/ppo.yml
+  hyperparams_file: /work/main/hyperparams/ppo.yml
   hyperparams: {}
-  env_kwargs: {}
+  env_kwargs:
+    reward:
+      touchdown_speed: 2.0
   critic_warmup_steps: 0
   critic_warmup_epochs: 10
   decision_interval: null
@@ -21,7 +24,7 @@ train_config:
   eval_freq: 200000
   eval_episodes: 13
   checkpoint_freq: 500000
-  resume: runs/ppo_seeds/ppo_s2_20261215-194257
+  resume: null
   vec_env: auto
   progress_bar: false
   tensorboard: true
@@ -65,6 +68,8 @@ resolved:
   env_kwargs:
     start: random
     wind: titan
+    reward:
+      touchdown_speed: 2.0
   residual_scale: null
   training_options:
     decision_interval: 5
@@ -73,6 +78,7 @@ resolved:
     shaping_weight: 1.0
   vec_env: native
   train_seeds:
+  - 1
   - 2
   - 3
   - 4
@@ -104,7 +110,6 @@ resolved:
   - 30
   - 31
   - 32
-  - 33
   eval_seeds:
   - 1000000
   - 1000001
@@ -146,7 +151,7 @@ resolved:
     - 1.1
   - - 1.0
     - 1.2
-resumed_from: runs/ppo_seeds/ppo_s2_20261215-194257/checkpoints/rl_model_2000000_steps.zip
+resumed_from: null
 versions:
   stable_baselines3: 2.9.2
   torch: 2.13.0+cpu
