@@ -93,6 +93,19 @@ def test_candidate_residual_loads_from_its_folder(name):
     assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)
 
 
+def test_candidate_ppo_under_dispersions_lands_and_an_untrained_one_does_not():
+    """models/candidates/ppo_dispersions (PPO trained under the titan dispersions, models/README.md)
+    loads by path and lands within a few metres on the exact model too: the same check as the shipped
+    PPO's, mean miss < 5 m on the four still-air starts (measured 4.01 m: 2.15, 9.56, 1.42, 2.90)."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "models" / "candidates" / "ppo_dispersions"
+    env = gym.make("TitanParafoil-v0", wind="none")
+    policy = load_policy("ppo", env, path=str(path))
+    assert ppo_passes(env, policy)
+    assert not ppo_passes(env, _untrained(policy))
+
+
 def test_training_curve_from_saved_logs(tmp_path):
     (tmp_path / "logs").mkdir()
     (tmp_path / "eval").mkdir()
