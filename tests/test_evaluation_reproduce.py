@@ -21,14 +21,14 @@ from titan_env.core.params import AtmosphereParams
 ROWS = [
     ("titan_paper_grid", "titan", "homing", 1.0, 1.0, 0),
     ("titan_paper_grid", "titan", "unguided", 0.8, 1.0, 1),
-    ("titan_full_grid", "titan", "homing", 1.0, 1.0, 0),
+    ("titan_full_grid_session3", "titan", "homing", 1.0, 1.0, 0),
     ("still_air_full_grid", "none", "homing", 1.2, 0.8, 0),
     ("still_air_full_grid", "none", "expert", 1.1, 0.9, 0),
 ]
 
 # The homing law of the legacy reports planned on hand-set figures (now derived from the model).
 LEGACY_HOMING = {"glide_ratio_trim": 1.29, "glide_ratio_brakes": 1.11, "glide_ratio_turn": 1.10, "turn_radius": 28.0}
-LEGACY = {"titan_full_grid"}
+LEGACY = {"titan_full_grid_session3"}
 
 
 def _same(a, b) -> bool:
