@@ -21,6 +21,7 @@ from titan_env.core.params import AtmosphereParams
 ROWS = [
     ("titan_paper_grid", "titan", "homing", 1.0, 1.0, 0),
     ("titan_paper_grid", "titan", "unguided", 0.8, 1.0, 1),
+    ("titan_full_grid", "titan", "homing", 0.9, 1.1, 2),
     ("titan_full_grid_session3", "titan", "homing", 1.0, 1.0, 0),
     ("still_air_full_grid", "none", "homing", 1.2, 0.8, 0),
     ("still_air_full_grid", "none", "expert", 1.1, 0.9, 0),
