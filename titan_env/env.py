@@ -90,6 +90,17 @@ class RandomStart:
         check_range(self, "azimuth", 0.0, math.pi)
 
 
+#: The parameter groups of ``EnvConfig``: field name -> its dataclass (also the field's default).
+PARAMETER_GROUPS = {
+    "random_start": RandomStart,
+    "vehicle": VehicleParams,
+    "aero": AeroCoefficients,
+    "atmosphere": AtmosphereParams,
+    "integrator": IntegratorParams,
+    "reward": RewardWeights,
+}
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """Everything that defines an episode. Each field is a keyword of ``gym.make`` and of
@@ -119,14 +130,7 @@ class EnvConfig:
             raise ValueError(f"start = {self.start!r} is unknown; allowed: {START_MODES}")
         if self.wind_estimate_noise is not None:
             check_range(self, "wind_estimate_noise", 0.0, 100.0)
-        for name, cls in (
-            ("random_start", RandomStart),
-            ("vehicle", VehicleParams),
-            ("aero", AeroCoefficients),
-            ("atmosphere", AtmosphereParams),
-            ("integrator", IntegratorParams),
-            ("reward", RewardWeights),
-        ):
+        for name, cls in PARAMETER_GROUPS.items():
             if not isinstance(getattr(self, name), cls):
                 raise ValueError(f"{name} = {getattr(self, name)!r}; allowed: a {cls.__name__}")
         object.__setattr__(self, "r0", vec3_or_none(self.r0, "r0", "m"))
@@ -145,15 +149,11 @@ class EnvConfig:
         unknown = sorted(set(kwargs) - allowed)
         if unknown:
             raise ValueError(f"unknown option(s) {unknown}; allowed: {sorted(allowed)}")
-        start = base if base is not None else cls()
-        groups = {name: getattr(start, name) for name in _PARAMETER_GROUPS}
-        for name, value in kwargs.items():
-            if name in groups and isinstance(value, Mapping):
-                kwargs[name] = _group_from_mapping(name, groups[name], value)
+        for name, value in list(kwargs.items()):
+            if name in PARAMETER_GROUPS and isinstance(value, Mapping):
+                current = getattr(base, name) if base is not None else PARAMETER_GROUPS[name]()
+                kwargs[name] = _group_from_mapping(name, current, value)
         return dataclasses.replace(base, **kwargs) if base is not None else cls(**kwargs)
-
-
-_PARAMETER_GROUPS = ("random_start", "vehicle", "aero", "atmosphere", "integrator", "reward")
 
 
 def _group_from_mapping(name: str, current, mapping: Mapping):
