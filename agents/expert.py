@@ -57,6 +57,13 @@ class ExpertSettings:
     replan_trust_region: the SCvx trust region of warm re-plans, "adaptive" (ratio test; default)
         or "penalized" (the SCvx settings' Table 3 variant, as the first plan uses); see
         ``ParafoilPlanner``.
+    wind_replan_change: the first plan is made blind (the filter has no estimate at t = 0, so it
+        assumes still air); once the filter has ``wind_replan_updates`` updates, a re-plan comes at
+        once if its estimate differs from the wind the plan assumed by more than this [m/s]
+        (counted as ``wind_replans``); None never, nor when ``replan_interval`` is None. In a
+        steady 1.5-2 m/s wind the first scheduled re-plan (3 s) came too late: the flight had been
+        carried downwind out of reach.
+    wind_replan_updates: filter updates (control steps) before that check.
     """
 
     replan_interval: float | None = 3.0
@@ -70,6 +77,8 @@ class ExpertSettings:
     drag_margin: float = 0.0
     replan_iterations: int = 5
     replan_trust_region: str = "adaptive"
+    wind_replan_change: float | None = 0.15
+    wind_replan_updates: int = 2
 
     def __post_init__(self) -> None:
         if self.replan_trust_region not in TRUST_REGIONS:
@@ -84,6 +93,12 @@ class ExpertSettings:
         check_range(self, "wind_prior_std", 0.0, 100.0, lo_open=True)
         check_range(self, "wind_walk_std", 0.0, 100.0)
         check_range(self, "drag_margin", 0.0, 1.0)
+        if self.wind_replan_change is not None:
+            check_range(self, "wind_replan_change", 0.0, 100.0, lo_open=True)
+        if not (isinstance(self.wind_replan_updates, int) and 1 <= self.wind_replan_updates <= 1000):
+            raise ValueError(
+                f"ExpertSettings.wind_replan_updates = {self.wind_replan_updates!r}; allowed: an int in [1, 1000]"
+            )
         if len(self.measurement_std) != 3 or not all(s > 0 for s in self.measurement_std):
             raise ValueError(
                 f"ExpertSettings.measurement_std = {self.measurement_std!r}; "
@@ -128,7 +143,9 @@ class _Episode:
         self.wind: WindEstimator | None = None
         self.homing: HomingPolicy | None = None
         self.homing_steps = 0
+        self.steps = 0
         self.stats = {
+            "wind_replans": 0,
             "plans": 0,
             "plan_failures": 0,
             "planner_time": 0.0,
@@ -148,7 +165,8 @@ class SCvxExpert:
     step. ``predict`` takes one observation (15,) or a batch (k, 15) (one independent episode per
     row); a new episode starts when ``episode_start`` is true for it or after ``reset()``.
     ``last_episode_stats`` holds planner counts and times of the latest episode (row 0):
-    ``plans``, ``plan_failures`` (solves not flown), ``planner_time`` and ``planner_time_max_s``
+    ``plans``, ``wind_replans`` (re-plans for the first wind estimate), ``plan_failures`` (solves
+    not flown), ``planner_time`` and ``planner_time_max_s``
     [s]; ``target_reachable`` (False once a plan of the episode found the target out of reach),
     ``min_landing_error_plans`` and ``fell_back_to_min_landing_error`` (plans flown to the best
     reachable point, ``guidance.planner``); ``fallback_law_steps`` and ``fallback_law_used``
@@ -276,6 +294,19 @@ class SCvxExpert:
         ep.plan, ep.plan_t0, ep.next_replan = plan, ep.t, ep.t + self._interval(plan.t_f)
         ep.gains = self._lqr_gains(plan) if self.settings.lqr else None
 
+    def _wind_changed(self, ep: _Episode) -> bool:
+        """Whether the blind first plan's wind is off by more than ``wind_replan_change`` at the
+        filter's ``wind_replan_updates``-th update (see ``ExpertSettings``)."""
+        s = self.settings
+        if s.replan_interval is None or s.wind_replan_change is None:  # plan-once flights stay plan-once
+            return False
+        if ep.steps != s.wind_replan_updates or ep.plan is None:
+            return False
+        if ep.plan.t_f - (ep.t - ep.plan_t0) <= s.min_time_to_go:
+            return False
+        assumed = ep.plan.spec.wind_N if ep.plan.spec is not None else np.zeros(3)
+        return float(np.linalg.norm(ep.wind.w - assumed)) > s.wind_replan_change
+
     def _interval(self, time_to_go: float) -> float:
         s = self.settings
         if s.replan_interval is None:
@@ -327,7 +358,11 @@ class SCvxExpert:
         else:
             self._estimate_wind(ep, x, base, dt, nsub, first=False)
             ep.t += dt
-            if ep.t >= ep.next_replan - 1e-9:
+            ep.steps += 1
+            if self._wind_changed(ep):
+                ep.stats["wind_replans"] += 1
+                self._plan(ep, x, warm=True)
+            elif ep.t >= ep.next_replan - 1e-9:
                 if ep.plan is None:
                     self._plan(ep, x, warm=False)
                 elif ep.plan.t_f - (ep.t - ep.plan_t0) > s.min_time_to_go:

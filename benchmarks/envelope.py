@@ -39,8 +39,10 @@ def envelope_starts(n: int, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray]
     return out
 
 
-def fly(env, policy, r0, v0) -> float:
-    obs, info = env.reset(seed=0, options={"r0": r0, "v0": v0})
+def fly(env, policy, r0=None, v0=None, seed: int = 0) -> float:
+    """One episode of ``policy`` in ``env`` from (r0, v0) (ENU; None: the env's start); the miss [m]."""
+    options = {k: v for k, v in (("r0", r0), ("v0", v0)) if v is not None}
+    obs, info = env.reset(seed=seed, options=options or None)
     policy.reset()
     while True:
         obs, _, term, trunc, info = env.step(policy.predict(obs)[0])

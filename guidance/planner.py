@@ -79,6 +79,8 @@ class ParafoilPlanner:
     #: (``_polish``)
     polish_iterations = 10
     polish_w_delta = 0.1
+    #: iterations of the adaptive-trust-region polish that follows an unconverged penalised one
+    polish_adaptive_iterations = 20
     #: cold plans stop by feasibility and stationarity (``SCvxSettings.stopping``): defects within
     #: ``ParafoilProblem.defect_tolerance()`` and the cost settled to ``cold_cost_rtol`` relative
     #: (the cost is in metres of miss, w_miss = 1 /m, and ~0.05-1 on a reachable plan: <= 1 mm)
@@ -130,7 +132,9 @@ class ParafoilPlanner:
             return self._replan_fallback(x0, wind_N, warm, elapsed, opt)
         aim = np.zeros(2) if warm is None or warm.spec is None else warm.spec.target_N
         plan = self._solve(x0, wind_N, warm, elapsed, opt, aim, "target")
-        if plan.usable and plan.planned_miss <= tol:
+        # a cold plan counts as reaching the target only when its commands, flown, land there too
+        # (an iterate stopped by its cap can end on the target with commands that do not)
+        if plan.usable and plan.planned_miss <= tol and (warm is not None or self.flown_miss(plan) <= tol):
             return dataclasses.replace(plan, reachable=True, fallback="none")
         if not opt.fallback:
             return dataclasses.replace(plan, reachable=False)
@@ -148,14 +152,14 @@ class ParafoilPlanner:
         problem; the usable plan with the touchdown nearest the target is flown."""
         tol = self.problem.settings.reach_tolerance
         full = self._solve(x0, wind_N, warm, elapsed, opt, np.zeros(2), "target")
-        if full.usable and self._flown_miss(full) <= tol:
+        if full.usable and self.flown_miss(full) <= tol:
             return dataclasses.replace(full, reachable=True, fallback="none")
         least = self._solve(x0, wind_N, warm, elapsed, opt, np.zeros(2), "min_error")
         usable = [p for p in (least, full) if p.usable]
         if not usable:
             return dataclasses.replace(least, reachable=False)
-        best = min(usable, key=self._flown_miss)
-        near = self._flown_miss(best) <= tol
+        best = min(usable, key=self.flown_miss)
+        near = self.flown_miss(best) <= tol
         return dataclasses.replace(best, reachable=near, fallback="none" if near else "min_landing_error")
 
     def _replan_out_of_reach(self, x0, wind_N, warm: Plan, elapsed, opt: PlanOptions, aim, plan: Plan) -> Plan:
@@ -167,7 +171,7 @@ class ParafoilPlanner:
         tol = self.problem.settings.reach_tolerance
         fresh_opt = PlanOptions(first_replan=0.0)
         fresh = self._solve(x0, wind_N, None, 0.0, fresh_opt, aim, "target")
-        if fresh.usable and self._flown_miss(fresh) <= tol:
+        if fresh.usable and self.flown_miss(fresh) <= tol:
             return dataclasses.replace(fresh, reachable=True, fallback="none")
         chain = self._best_reachable(x0, wind_N, fresh_opt, fresh)  # as a cold plan would
         if chain.usable and chain.reachable:
@@ -177,15 +181,35 @@ class ParafoilPlanner:
         usable = [(p, f) for p, f in tagged if p.usable]
         if not usable:
             return dataclasses.replace(plan, reachable=False)
-        best, fallback = min(usable, key=lambda pf: self._flown_miss(pf[0]))
-        near = self._flown_miss(best) <= tol
+        best, fallback = min(usable, key=lambda pf: self.flown_miss(pf[0]))
+        near = self.flown_miss(best) <= tol
         return dataclasses.replace(best, reachable=near, fallback="none" if near else fallback)
 
+    def min_landing_error(self, x0: np.ndarray, wind_N: np.ndarray) -> Plan:
+        """The least miss the planner finds from state x0 (15,) in the steady wind wind_N (3,) NED:
+        the cold out-of-reach chain (``_best_reachable``) with the full brake range (no reserve for
+        re-plans), whatever the first solve found. An analysis figure: ``flown_miss`` of the result
+        is the best touchdown the planner can reach (e.g. the "least possible" column of
+        ``benchmarks/steady_wind.py``)."""
+        self._results = []
+        opt = PlanOptions()
+        first = self._solve(x0, wind_N, None, 0.0, opt, np.zeros(2), "target")
+        return self._best_reachable(x0, wind_N, opt, first)
+
     def _best_reachable(self, x0, wind_N, opt: PlanOptions, first: Plan) -> Plan:
-        """The minimum-landing-error plan, then the full problem aimed at its touchdown point."""
+        """The minimum-landing-error plan (from the turn-then-glide and the constant-brake guesses),
+        then the full problem aimed at its touchdown point; the usable plan of these and ``first``
+        whose commands land nearest the target is returned. When ``first`` lands more than
+        ``replan_fallback_miss`` out, these solves use the full brake range: a brake reserve for
+        the re-plans is worth less than the metres it costs."""
         tol = self.problem.settings.reach_tolerance
         cold = dataclasses.replace(opt, max_iterations=None)
-        best = self._solve(x0, wind_N, None, 0.0, cold, np.zeros(2), "min_error", guess="homing")
+        first_miss = self.flown_miss(first) if first.usable else math.inf
+        if first_miss > self.replan_fallback_miss:
+            cold = dataclasses.replace(cold, first_replan=None)
+        tries = [self._solve(x0, wind_N, None, 0.0, cold, np.zeros(2), "min_error", guess=g) for g in ("homing", None)]
+        usable = [p for p in tries if p.usable]
+        best = min(usable, key=self.flown_miss) if usable else tries[0]
         logger.info(
             "planner: target out of reach (first solve %s, planned miss %.1f m); minimum landing error %s, %.1f m",
             first.result.status.value,
@@ -195,39 +219,54 @@ class ParafoilPlanner:
         )
         if not best.usable:
             return dataclasses.replace(first if first.usable else best, reachable=False)
-        if best.planned_miss <= tol:  # reachable after all (the constant-brake guess was the trouble)
-            aim, fallback = np.zeros(2), "none"
-        else:
-            aim, fallback = best.X[-1, 0:2].copy(), "min_landing_error"
+        best_miss = self.flown_miss(best)
+        # reachable after all (the constant-brake guess was the trouble): aim at the target
+        aim = np.zeros(2) if best_miss <= tol else best.X[-1, 0:2].copy()
         warm = (best.X, best.U, best.result.sigma)
         plan = self._solve(x0, wind_N, None, 0.0, cold, aim, "target", guess=warm)
-        if not plan.usable or self._flown_miss(plan) > self._flown_miss(best):
+        if not plan.usable or self.flown_miss(plan) > best_miss:
             plan = dataclasses.replace(best, spec=dataclasses.replace(best.spec, target_N=best.X[-1, 0:2].copy()))
-        near = self._flown_miss(plan) <= tol
-        return dataclasses.replace(plan, reachable=near, fallback="none" if near else fallback)
+        if first.usable and first_miss < self.flown_miss(plan):
+            plan = first
+        near = self.flown_miss(plan) <= tol
+        return dataclasses.replace(plan, reachable=near, fallback="none" if near else "min_landing_error")
 
     def _polish(self, result: SCvxResult, settings: SCvxSettings) -> SCvxResult:
-        """A cold plan that used up its iterations continues from its last iterate for
+        """A cold plan that used up its iterations continues from its last iterate: first for
         ``polish_iterations`` more with the penalised trust region's weight raised to
-        ``polish_w_delta``: Table 3's w_Delta = 1e-3 lets the steps chatter between brake profiles
-        (docs/guidance.md, "Cold plans"); the heavier weight is a smaller trust region. The polished
-        result is kept when it converged, or when it is usable and the first was not."""
-        st = dataclasses.replace(
-            settings, trust_region="penalized", w_delta=self.polish_w_delta, max_iterations=self.polish_iterations
-        )
-        polished = self.solver.solve((result.X, result.U, result.sigma), settings=st)
-        self._results.append(polished)
-        nu = [r.iterations[-1].virtual_control_norm if r.iterations else math.inf for r in (result, polished)]
-        if polished.converged or (nu[1] < 1e-6 and not nu[0] < 1e-6):
-            return dataclasses.replace(
+        ``polish_w_delta`` (Table 3's w_Delta = 1e-3 lets the steps chatter between brake profiles,
+        docs/guidance.md, "Cold plans"; the heavier weight is a smaller trust region); if that does
+        not converge, for ``polish_adaptive_iterations`` with the adaptive trust region (the ratio
+        test makes each accepted step decrease the nonlinear merit, so it settles where the
+        penalised steps kept chattering: the energy-limited starts' minimum-landing-error plans).
+        The first converged polish is kept; else the polished result when it is usable and the
+        first was not; else the first."""
+        stages = [
+            dataclasses.replace(
+                settings, trust_region="penalized", w_delta=self.polish_w_delta, max_iterations=self.polish_iterations
+            )
+        ]
+        if self.polish_adaptive_iterations:
+            stages.append(
+                dataclasses.replace(settings, trust_region="adaptive", max_iterations=self.polish_adaptive_iterations)
+            )
+        kept = result
+        for st in stages:
+            polished = self.solver.solve((result.X, result.U, result.sigma), settings=st)
+            self._results.append(polished)
+            merged = dataclasses.replace(
                 polished,
                 iterations=result.iterations + polished.iterations,
                 wall_time_s=result.wall_time_s + polished.wall_time_s,
                 solver_time_s=result.solver_time_s + polished.solver_time_s,
             )
-        return result
+            if polished.converged:
+                return merged
+            if _feasible(polished) and not _feasible(kept):
+                kept = merged
+        return kept
 
-    def _flown_miss(self, plan: Plan) -> float:
+    def flown_miss(self, plan: Plan) -> float:
         """Where the plan's commands land flown open loop from its start in its wind [m from the
         target]: what the fallback choices compare, since an unconverged plan's own last node may
         lie metres from where its commands lead."""
@@ -290,3 +329,8 @@ class ParafoilPlanner:
             result = self._polish(result, settings)
         t = np.linspace(0.0, result.sigma, K)
         return Plan(t=t, X=result.X, U=np.clip(result.U, 0.0, 1.0), result=result, spec=spec, substeps=int(per.max()))
+
+
+def _feasible(result: SCvxResult) -> bool:
+    """Whether the result's last iterate has negligible virtual control (||nu||_1 < 1e-6)."""
+    return bool(result.iterations) and result.iterations[-1].virtual_control_norm < 1e-6

@@ -159,6 +159,10 @@ def test_settings_validation():
         ExpertSettings(replan_interval=-1.0)
     with pytest.raises(ValueError, match="replan_trust_region"):
         ExpertSettings(replan_trust_region="box")
+    with pytest.raises(ValueError, match="wind_replan_change"):
+        ExpertSettings(wind_replan_change=0.0)
+    with pytest.raises(ValueError, match="wind_replan_updates"):
+        ExpertSettings(wind_replan_updates=0)
 
 
 def test_true_wind_expert_reads_the_simulators_wind():
@@ -303,3 +307,34 @@ def test_strong_steady_winds_do_not_raise(east):
     env = gym.make("TitanParafoil-v0", wind=ConstantWind((east, 0.0, 0.0)))
     term, info = _fly(env, SCvxExpert(env))
     assert term and np.isfinite(info["miss_distance"])
+
+
+def test_a_steady_wind_the_blind_first_plan_missed_is_replanned_at_once():
+    """1.5 m/s towards East from the nominal start: the first plan assumes still air and carried the
+    flight downwind out of reach before the first scheduled re-plan (3 s; 16.7 m miss). Re-planned
+    once the filter has its estimate, it lands."""
+    from titan_env.core.wind import ConstantWind
+
+    env = gym.make("TitanParafoil-v0", wind=ConstantWind((1.5, 0.0, 0.0)))
+    expert = SCvxExpert(env)
+    term, info = _fly(env, expert)
+    stats = expert.last_episode_stats
+    assert term and stats["wind_replans"] == 1
+    assert info["miss_distance"] < 2.0
+    still = gym.make("TitanParafoil-v0", wind="none")
+    quiet = SCvxExpert(still)
+    _fly(still, quiet)
+    assert quiet.last_episode_stats["wind_replans"] == 0  # still air: the blind plan was right
+    once = SCvxExpert(env, replan_interval=None)
+    _fly(env, once)
+    assert once.last_episode_stats["plans"] == 1  # plan-once stays plan-once
+
+
+def test_min_landing_error_finds_the_least_miss_of_an_out_of_reach_start(planner):
+    """The planner's least miss from a start 424 m out (no plan reaches): a usable plan whose
+    commands land no nearer than its own aim point says, and not nearer than the reach tolerance."""
+    env = gym.make("TitanParafoil-v0", wind="none")
+    obs, _ = env.reset(seed=0, options={"r0": [300.0, 300.0, 183.0]})
+    plan = planner.min_landing_error(obs_to_state(obs), np.zeros(3))
+    assert plan.usable and not plan.reachable and plan.fallback == "min_landing_error"
+    assert planner.flown_miss(plan) > planner.problem.settings.reach_tolerance
