@@ -27,12 +27,14 @@ from agents.homing import HomingPolicy
 from guidance.parafoil import ParafoilGuidanceSettings, Plan
 from guidance.planner import ParafoilPlanner, PlanOptions
 from guidance.scvx import TRUST_REGIONS, SCvxSettings
-from titan_env.core.dynamics import Model, wind_sensitivity
+from titan_env.core.dynamics import Model, integrate, wind_sensitivity
 from titan_env.core.frames import enu_to_ned, ned_to_enu
 from titan_env.core.layout import obs_to_state
+from titan_env.core.model import P_AERO
 from titan_env.core.validation import check_range
 
 logger = logging.getLogger(__name__)
+P_CN_DA = P_AERO + 15  # C_n,delta_a in Model.p (AeroCoefficients order)
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,15 @@ class ExpertSettings:
         steady 1.5-2 m/s wind the first scheduled re-plan (3 s) came too late: the flight had been
         carried downwind out of reach.
     wind_replan_updates: filter updates (control steps) before that check.
+    identify_turn_gain: estimate online the turn-authority multiplier k on the nominal model's
+        C_n,delta_a (the turn-rate gain that fielded precision-airdrop systems identify in flight):
+        the wind filter's state becomes (w, k), and every plan, its LQR gains and the filter's
+        own predictions use the model with C_n,delta_a x k. The expert still never reads the
+        simulator's parameters; it learns k from the observed response to its own brakes.
+    turn_gain_prior_std: prior standard deviation of k (prior mean 1) [-].
+    turn_gain_walk_std: random-walk intensity of k [1 / sqrt(s)].
+    turn_gain_replan_change: a plan is made on the new model only once k has moved by more than
+        this from the k of the planner's model [-].
     """
 
     replan_interval: float | None = 3.0
@@ -79,6 +90,10 @@ class ExpertSettings:
     replan_trust_region: str = "adaptive"
     wind_replan_change: float | None = 0.15
     wind_replan_updates: int = 2
+    identify_turn_gain: bool = False
+    turn_gain_prior_std: float = 0.2
+    turn_gain_walk_std: float = 0.002
+    turn_gain_replan_change: float = 0.02
 
     def __post_init__(self) -> None:
         if self.replan_trust_region not in TRUST_REGIONS:
@@ -99,6 +114,9 @@ class ExpertSettings:
             raise ValueError(
                 f"ExpertSettings.wind_replan_updates = {self.wind_replan_updates!r}; allowed: an int in [1, 1000]"
             )
+        check_range(self, "turn_gain_prior_std", 0.0, 10.0, lo_open=True)
+        check_range(self, "turn_gain_walk_std", 0.0, 10.0)
+        check_range(self, "turn_gain_replan_change", 0.0, 10.0)
         if len(self.measurement_std) != 3 or not all(s > 0 for s in self.measurement_std):
             raise ValueError(
                 f"ExpertSettings.measurement_std = {self.measurement_std!r}; "
@@ -107,26 +125,49 @@ class ExpertSettings:
 
 
 class WindEstimator:
-    """Kalman filter on a constant-in-time, random-walk wind w (3,) NED."""
+    """Kalman filter on a constant-in-time, random-walk wind w (3,) NED; with
+    ``settings.identify_turn_gain`` also on the turn-authority multiplier k (extended Kalman filter
+    on (w, k); ``k`` stays 1 otherwise)."""
 
     _rows = np.r_[0:6, 10:13]
+    _dk = 1e-3  # finite-difference step of the sensitivity to k
 
     def __init__(self, settings: ExpertSettings) -> None:
         self.s = settings
         self.w = np.zeros(3)
-        self.P = np.eye(3) * settings.wind_prior_std**2
+        self.k = 1.0
+        n = 4 if settings.identify_turn_gain else 3
+        self.P = np.eye(n) * settings.wind_prior_std**2
+        if n == 4:
+            self.P[3, 3] = settings.turn_gain_prior_std**2
         sp, sv, sr = settings.measurement_std
         self.R = np.diag([sp**2] * 3 + [sv**2] * 3 + [sr**2] * 3)
 
     def update(self, x_prev, u_prev, x_obs, p, dt, substeps) -> None:
-        self.P = self.P + np.eye(3) * self.s.wind_walk_std**2 * dt
-        x_pred, S = wind_sensitivity(x_prev, u_prev, self.w, p, dt, substeps)
+        walk = [self.s.wind_walk_std**2] * 3 + [self.s.turn_gain_walk_std**2] * (self.P.shape[0] - 3)
+        self.P = self.P + np.diag(walk) * dt
+        x_pred, S = wind_sensitivity(x_prev, u_prev, self.w, turn_scaled(p, self.k), dt, substeps)
         H = S[self._rows]
+        if self.P.shape[0] == 4:
+            x_k, _, _, _ = integrate(x_prev, u_prev, self.w, turn_scaled(p, self.k + self._dk), dt, substeps)
+            H = np.column_stack([H, ((x_k - x_pred) / self._dk)[self._rows]])
         y = (x_obs - x_pred)[self._rows]
         Sy = H @ self.P @ H.T + self.R
         K = np.linalg.solve(Sy, H @ self.P).T
-        self.w = self.w + K @ y
-        self.P = (np.eye(3) - K @ H) @ self.P
+        z = K @ y
+        self.w = self.w + z[:3]
+        if self.P.shape[0] == 4:
+            self.k = float(np.clip(self.k + z[3], 0.3, 3.0))
+        self.P = (np.eye(self.P.shape[0]) - K @ H) @ self.P
+
+
+def turn_scaled(p: np.ndarray, k: float) -> np.ndarray:
+    """The model parameter vector p with C_n,delta_a multiplied by k (p itself when k = 1)."""
+    if k == 1.0:
+        return p
+    q = np.array(p, dtype=float)
+    q[P_CN_DA] *= k
+    return q
 
 
 class _Episode:
@@ -198,6 +239,7 @@ class SCvxExpert:
         self._scvx = scvx
         self._planner: ParafoilPlanner | None = None
         self._planner_key = None
+        self._planner_gain = 1.0
         self._episodes: list[_Episode] = []
         self._fresh = True
 
@@ -234,19 +276,37 @@ class SCvxExpert:
         model = self._base().model
         key = model.p.tobytes()
         if self._planner is None or key != self._planner_key:
-            m = self.settings.drag_margin
-            if m > 0:
-                model = Model.build(
-                    model.vehicle, dataclasses.replace(model.aero, CD0=model.aero.CD0 * (1 + m)), model.atmosphere
-                )
-            self._planner = ParafoilPlanner(
-                model, self._guidance, self._scvx, replan_trust_region=self.settings.replan_trust_region
-            )
+            trust = self.settings.replan_trust_region
+            model = self._planning_model(1.0)
+            self._planner = ParafoilPlanner(model, self._guidance, self._scvx, replan_trust_region=trust)
             self._planner_key = key
+            self._planner_gain = 1.0
         return self._planner
+
+    def _planning_model(self, gain: float) -> Model:
+        """The model the planner plans on: the env's (nominal) model, with C_D0 raised by
+        ``drag_margin`` and C_n,delta_a multiplied by the identified turn gain."""
+        model = self._base().model
+        m = self.settings.drag_margin
+        if m == 0 and gain == 1.0:
+            return model
+        aero = dataclasses.replace(model.aero, CD0=model.aero.CD0 * (1 + m), Cn_da=model.aero.Cn_da * gain)
+        return Model.build(model.vehicle, aero, model.atmosphere)
+
+    def _sync_turn_gain(self, planner: ParafoilPlanner, ep: _Episode) -> None:
+        """Plan on the identified turn gain once it has moved by ``turn_gain_replan_change``."""
+        if not self.settings.identify_turn_gain:
+            return
+        k = ep.wind.k
+        if abs(k - self._planner_gain) > self.settings.turn_gain_replan_change or (k == 1.0) != (
+            self._planner_gain == 1.0
+        ):
+            planner.problem.model = self._planning_model(k)
+            self._planner_gain = k
 
     def _plan(self, ep: _Episode, x: np.ndarray, warm: bool) -> None:
         planner = self._get_planner()
+        self._sync_turn_gain(planner, ep)
         t0 = time.perf_counter()
         # a cold plan is tightened as its first re-plan will be (ramp from the re-plan time), so
         # that re-plan starts inside its own brake range; plan-once flights stay untightened
@@ -264,6 +324,8 @@ class SCvxExpert:
         ep.stats["plans"] += 1
         ep.stats["planner_time"] += dt
         ep.stats["planner_time_max_s"] = max(ep.stats["planner_time_max_s"], dt)
+        if self.settings.identify_turn_gain:
+            ep.stats["turn_gain"] = ep.wind.k
         if ep.stats["plans"] == 1:
             res = plan.result if plan is not None else None
             ep.stats["first_plan"] = {

@@ -163,6 +163,8 @@ def test_settings_validation():
         ExpertSettings(wind_replan_change=0.0)
     with pytest.raises(ValueError, match="wind_replan_updates"):
         ExpertSettings(wind_replan_updates=0)
+    with pytest.raises(ValueError, match="turn_gain_prior_std"):
+        ExpertSettings(turn_gain_prior_std=0.0)
 
 
 def test_true_wind_expert_reads_the_simulators_wind():
@@ -338,3 +340,24 @@ def test_min_landing_error_finds_the_least_miss_of_an_out_of_reach_start(planner
     plan = planner.min_landing_error(obs_to_state(obs), np.zeros(3))
     assert plan.usable and not plan.reachable and plan.fallback == "min_landing_error"
     assert planner.flown_miss(plan) > planner.problem.settings.reach_tolerance
+
+
+def test_turn_gain_identification_learns_the_turn_authority_from_the_flight():
+    """Under the titan dispersions the expert with ``identify_turn_gain`` estimates the multiplier on
+    C_n,delta_a from its own brakes' effect (it never reads the simulator's model): on a draw with
+    C_n,delta_a x 0.73 its estimate moves from the prior 1 to within half the way of the truth."""
+    from agents.evaluation import episode_seed
+
+    env = gym.make("TitanParafoil-v0", wind="titan", dispersions="titan")
+    expert = SCvxExpert(env, identify_turn_gain=True)
+    obs, info = env.reset(seed=episode_seed(0, 1.0, 1.2, 0), options={"v0_scale": 1.2})
+    truth = info["dispersion"]["Cn_da"]
+    assert truth < 0.8
+    expert.reset()
+    while True:
+        obs, _, term, trunc, info = env.step(expert.predict(obs)[0])
+        if term or trunc:
+            break
+    k = expert.last_episode_stats["turn_gain"]
+    assert abs(k - truth) < 0.5 * abs(1.0 - truth)
+    assert SCvxExpert(env).settings.identify_turn_gain is False  # off by default
