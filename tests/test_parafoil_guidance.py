@@ -361,3 +361,24 @@ def test_turn_gain_identification_learns_the_turn_authority_from_the_flight():
     k = expert.last_episode_stats["turn_gain"]
     assert abs(k - truth) < 0.5 * abs(1.0 - truth)
     assert SCvxExpert(env).settings.identify_turn_gain is False  # off by default
+
+
+def test_an_energy_limited_min_error_plan_converges_through_the_adaptive_polish(planner):
+    """A low envelope start out of reach: the penalised iterations of its minimum-landing-error plan
+    chatter (steps ~2 scaled units under w_Delta = 1e-3 and 0.1); the adaptive-trust-region polish
+    after them converges, and its commands land nearer the target than the unpolished plan's."""
+    env = gym.make("TitanParafoil-v0", wind="none")
+    obs, _ = env.reset(seed=0, options={"r0": [-16.109, -60.51, 122.523], "v0": [2.761, -4.171, -4.446]})
+    x0 = obs_to_state(obs)
+    planner._results = []
+    polished = planner._solve(x0, np.zeros(3), None, 0.0, PlanOptions(), np.zeros(2), "min_error")
+    assert polished.result.converged and polished.usable
+    assert [r.status.value for r in planner._results][:2] == ["max_iterations", "max_iterations"]
+    saved = planner.polish_adaptive_iterations
+    try:
+        planner.polish_adaptive_iterations = 0
+        bare = planner._solve(x0, np.zeros(3), None, 0.0, PlanOptions(), np.zeros(2), "min_error")
+    finally:
+        planner.polish_adaptive_iterations = saved
+    assert not bare.result.converged
+    assert planner.flown_miss(polished) < planner.flown_miss(bare)
