@@ -208,8 +208,8 @@ class ParafoilPlanner:
         if first_miss > self.replan_fallback_miss:
             cold = dataclasses.replace(cold, first_replan=None)
         tries = [self._solve(x0, wind_N, None, 0.0, cold, np.zeros(2), "min_error", guess=g) for g in ("homing", None)]
-        usable = [p for p in tries if p.usable]
-        best = min(usable, key=self.flown_miss) if usable else tries[0]
+        misses = [self.flown_miss(p) if p.usable else math.inf for p in tries]
+        best, best_miss = min(zip(tries, misses), key=lambda pm: pm[1])
         logger.info(
             "planner: target out of reach (first solve %s, planned miss %.1f m); minimum landing error %s, %.1f m",
             first.result.status.value,
@@ -219,16 +219,17 @@ class ParafoilPlanner:
         )
         if not best.usable:
             return dataclasses.replace(first if first.usable else best, reachable=False)
-        best_miss = self.flown_miss(best)
         # reachable after all (the constant-brake guess was the trouble): aim at the target
         aim = np.zeros(2) if best_miss <= tol else best.X[-1, 0:2].copy()
         warm = (best.X, best.U, best.result.sigma)
         plan = self._solve(x0, wind_N, None, 0.0, cold, aim, "target", guess=warm)
-        if not plan.usable or self.flown_miss(plan) > best_miss:
-            plan = dataclasses.replace(best, spec=dataclasses.replace(best.spec, target_N=best.X[-1, 0:2].copy()))
-        if first.usable and first_miss < self.flown_miss(plan):
-            plan = first
-        near = self.flown_miss(plan) <= tol
+        miss = self.flown_miss(plan) if plan.usable else math.inf
+        if miss > best_miss:
+            aimed = dataclasses.replace(best.spec, target_N=best.X[-1, 0:2].copy())
+            plan, miss = dataclasses.replace(best, spec=aimed), best_miss
+        if first_miss < miss:
+            plan, miss = first, first_miss
+        near = miss <= tol
         return dataclasses.replace(plan, reachable=near, fallback="none" if near else "min_landing_error")
 
     def _polish(self, result: SCvxResult, settings: SCvxSettings) -> SCvxResult:
