@@ -3,7 +3,9 @@
 Run: python benchmarks/scvx_speed.py [--repeats 5] [--K 70] [--sections paper ...]
 One function per problem, registered in ``SECTIONS`` (name -> callable(K, repeats)): "paper"
 (the paper's problem, both cvxpy builds) and "parafoil" (the expert's planner: full plan and warm
-re-plan). Medians over repeats; the first, compiling solve is reported apart.
+re-plan, and the first re-plan of a planner with Clarabel's iterative refinement on, timed
+interleaved in the same process as a reference: the ratio is what a loaded, shared machine does
+not move). Medians over repeats; the first, compiling solve is reported apart.
 """
 
 from __future__ import annotations
@@ -58,6 +60,7 @@ def bench_parafoil(K: int, repeats: int) -> None:
     the first plan is tightened from its first re-plan on, as the expert's is; the first re-plan
     comes 3 s into flying it, a later re-plan 3 s into flying the first re-plan. The first
     (compile) plan and re-plan are reported apart."""
+    import dataclasses
     import math
 
     import numpy as np
@@ -77,6 +80,9 @@ def bench_parafoil(K: int, repeats: int) -> None:
     every, cap = expert.replan_interval, expert.replan_iterations
     n_every = round(every / 0.1)  # the expert's 0.1 s steps
     planner = ParafoilPlanner(model)
+    # the same-process reference: Clarabel's iterative refinement on every solve (its default, and
+    # the planner's before session 8), timed interleaved with the planner's own re-plans
+    reference = ParafoilPlanner(model, scvx=dataclasses.replace(planner.scvx, solver_refinement="on"))
     t0 = time.perf_counter()
     plan = planner.plan(x0, wind, options=PlanOptions(first_replan=every))
     first = time.perf_counter() - t0
@@ -87,15 +93,22 @@ def bench_parafoil(K: int, repeats: int) -> None:
     first_replan = time.perf_counter() - t0  # compiles the re-plan's (adaptive trust-region) problem
     T1, X1 = propagate(model, x1, plan1, wind)
     x2, e2 = X1[n_every], float(T1[n_every])
-    rows = {"full plan": [], "first re-plan": [], "later re-plan": []}
+    replan1 = ((x1, wind), dict(warm=plan, elapsed=e1, options=PlanOptions(max_iterations=cap)))
+    reference.plan(*replan1[0], **replan1[1])  # compiles the reference's problem
+    rows = {"full plan": [], "first re-plan": [], "later re-plan": [], "reference": []}
     for _ in range(repeats):
-        for name, args, kw in (
-            ("full plan", (x0, wind), dict(options=PlanOptions(first_replan=every))),
-            ("first re-plan", (x1, wind), dict(warm=plan, elapsed=e1, options=PlanOptions(max_iterations=cap))),
-            ("later re-plan", (x2, wind), dict(warm=plan1, elapsed=e2, options=PlanOptions(max_iterations=cap))),
+        for name, who, (args, kw) in (
+            ("full plan", planner, ((x0, wind), dict(options=PlanOptions(first_replan=every)))),
+            ("first re-plan", planner, replan1),
+            ("reference", reference, replan1),
+            (
+                "later re-plan",
+                planner,
+                ((x2, wind), dict(warm=plan1, elapsed=e2, options=PlanOptions(max_iterations=cap))),
+            ),
         ):
             t0 = time.perf_counter()
-            p = planner.plan(*args, **kw)
+            p = who.plan(*args, **kw)
             wall = time.perf_counter() - t0
             rows[name].append((wall, wall / p.result.solver_time_s, len(p.result.iterations)))
     K = planner.scvx.K
@@ -104,6 +117,7 @@ def bench_parafoil(K: int, repeats: int) -> None:
         f"{first:.2f} s, {first_replan:.2f} s",
         flush=True,
     )
+    ref_walls = [w for w, _, _ in rows.pop("reference")]
     for name, r in rows.items():
         walls, ratios, its = zip(*r)
         print(
@@ -111,6 +125,12 @@ def bench_parafoil(K: int, repeats: int) -> None:
             f"({statistics.median(its):.0f} it, wall/solver {statistics.median(ratios):.2f})",
             flush=True,
         )
+    speed = [w / r for (w, _, _), r in zip(rows["first re-plan"], ref_walls)]
+    print(
+        f"parafoil K={K} first re-plan / reference with Clarabel's iterative refinement on: median "
+        f"{statistics.median(speed):.2f} (reference median {statistics.median(ref_walls):.3f} s; paired per repeat)",
+        flush=True,
+    )
 
 
 #: Benchmark sections, run in this order; each takes (K, repeats) and prints its own lines.

@@ -45,14 +45,24 @@ class Discretization:
     (zero when the final time is fixed); w: (K-1, n) affine term so that the model reproduces
     x_prop exactly at the reference; x_prop: (K-1, n) nonlinear propagation of x_k over
     interval k with the reference controls (the value the model predicts for x_{k+1}).
+    A propagation alone (:meth:`propagated`) has x_prop and None for the model.
     """
 
-    A: np.ndarray
-    Bm: np.ndarray
-    Bp: np.ndarray
-    S: np.ndarray
-    w: np.ndarray
+    A: np.ndarray | None
+    Bm: np.ndarray | None
+    Bp: np.ndarray | None
+    S: np.ndarray | None
+    w: np.ndarray | None
     x_prop: np.ndarray
+
+    @classmethod
+    def propagated(cls, x_prop: np.ndarray) -> Discretization:
+        """The nonlinear propagation without the linear model (e.g. a candidate's defects)."""
+        return cls(None, None, None, None, None, np.asarray(x_prop, dtype=float))
+
+    @property
+    def linearized(self) -> bool:
+        return self.A is not None
 
 
 def control_at(U: np.ndarray, tau: np.ndarray, hold: str = "foh") -> np.ndarray:

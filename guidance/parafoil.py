@@ -226,10 +226,7 @@ class ParafoilProblem:
             )
         X = np.ascontiguousarray(X, dtype=float)
         U = np.ascontiguousarray(U, dtype=float)
-        n_int = X.shape[0] - 1
-        per = spec.interval_substeps
-        if per is None or len(per) != n_int:
-            per = np.full(n_int, int(substeps), dtype=np.int64)
+        per = self._substeps(X.shape[0] - 1, substeps, spec)
         A, Bm, Bp, S, x_prop = discretize_foh(
             X, U, float(sigma), spec.wind_N, self.model.p, per, bool(free_final_time), float(self.jacobian_hold)
         )
@@ -241,6 +238,24 @@ class ParafoilProblem:
             - S * sigma
         )
         return Discretization(A=A, Bm=Bm, Bp=Bp, S=S, w=w, x_prop=x_prop)
+
+    def propagate_intervals(self, X, U, sigma, *, hold="foh", free_final_time=True, substeps=8) -> np.ndarray:
+        """The engine's propagation hook: x_prop (K-1, 15) of :meth:`discretize` (the same numbers)
+        without the linearisation, for a candidate's defects and merit."""
+        if hold != "foh":
+            return self.discretize(X, U, sigma, hold=hold, free_final_time=free_final_time, substeps=substeps).x_prop
+        X = np.ascontiguousarray(X, dtype=float)
+        U = np.ascontiguousarray(U, dtype=float)
+        per = self._substeps(X.shape[0] - 1, substeps, self.spec)
+        args = (X, U, float(sigma), self.spec.wind_N, self.model.p, per, bool(free_final_time))
+        return discretize_foh(*args, float(self.jacobian_hold), False)[4]
+
+    @staticmethod
+    def _substeps(n_int: int, substeps: int, spec: SolveSpec) -> np.ndarray:
+        per = spec.interval_substeps
+        if per is None or len(per) != n_int:
+            per = np.full(n_int, int(substeps), dtype=np.int64)
+        return per
 
     def defect_tolerance(self) -> np.ndarray:
         """(15,) the largest per-interval nonlinear defect of each state that counts as dynamically

@@ -51,38 +51,46 @@ def _rk4_stages(x, u0, uh, u1, sh, w, p, k1, k2, k3, k4, xt):
 
 
 @nb.njit(cache=True)
-def _variational_step(Phi, Bm, Bp, S, A, B, sigma, h, lams, k1, k2, k3, k4, free_final_time):
-    """One RK4 step of the variational equations Y' = sigma (A Y + G(tau)) with A frozen; lams =
-    (l0, lh, l1), the FOH weights of u_k+1 at the substep's start, middle and end. Updates Bm, Bp
-    in place and returns the new (Phi, S)."""
-    M = sigma * A
-    Bs = sigma * B
-    P1 = M @ Phi
-    P2 = M @ (Phi + 0.5 * h * P1)
-    P3 = M @ (Phi + 0.5 * h * P2)
-    P4 = M @ (Phi + h * P3)
-    Phi = Phi + h / 6.0 * (P1 + 2.0 * P2 + 2.0 * P3 + P4)
-    l0, lh, l1 = lams
-    for Y, c in ((Bm, 0), (Bp, 1)):
-        g0 = Bs * (l0 if c == 1 else 1.0 - l0)
-        gh = Bs * (lh if c == 1 else 1.0 - lh)
-        g1 = Bs * (l1 if c == 1 else 1.0 - l1)
-        Q1 = M @ Y + g0
-        Q2 = M @ (Y + 0.5 * h * Q1) + gh
-        Q3 = M @ (Y + 0.5 * h * Q2) + gh
-        Q4 = M @ (Y + h * Q3) + g1
-        Y += h / 6.0 * (Q1 + 2.0 * Q2 + 2.0 * Q3 + Q4)
-    if free_final_time:
-        s1 = M @ S + k1
-        s2 = M @ (S + 0.5 * h * s1) + k2
-        s3 = M @ (S + 0.5 * h * s2) + k3
-        s4 = M @ (S + h * s3) + k4
-        S = S + h / 6.0 * (s1 + 2.0 * s2 + 2.0 * s3 + s4)
-    return Phi, S
+def _variational_maps(A, B, sigma, h):
+    """The maps of one RK4 step of the variational equations Y' = M Y + G(tau) with M = sigma A
+    frozen (and Bs = sigma B), written out: RK4 on a linear system with a forcing is exactly
+
+        Y+ = T Y + h/6 (E0 g0 + E2 g2 + E3 g3 + g4),   T = I + hM + (hM)^2/2 + (hM)^3/6 + (hM)^4/24,
+        E0 = I + hM + (hM)^2/2 + (hM)^3/4,  E2 = 2I + hM + (hM)^2/2,  E3 = 2I + hM,
+
+    g0 .. g4 the forcing at the stages (start, two midpoints, end). Returns T, E0, E2, E3 and, for
+    the FOH input matrices (forcing Bs times the hold weight), W0 = h/6 E0 Bs, Wh = h/6 (E2 + E3) Bs
+    and W1 = h/6 Bs, so that a step costs one product with T instead of four with M."""
+    n = A.shape[0]
+    hM = (sigma * h) * A
+    I = np.eye(n)
+    M2 = hM @ hM
+    M3 = M2 @ hM
+    T = I + hM + 0.5 * M2 + M3 / 6.0 + (M3 @ hM) / 24.0
+    E0 = I + hM + 0.5 * M2 + 0.25 * M3
+    E2 = 2.0 * I + hM + 0.5 * M2
+    E3 = 2.0 * I + hM
+    Bs = (sigma * h / 6.0) * B
+    return T, E0, E2, E3, E0 @ Bs, (E2 + E3) @ Bs, Bs
 
 
 @nb.njit(cache=True)
-def discretize_foh(X, U, sigma, w, p, substeps, free_final_time, jacobian_hold):
+def _variational_step(Phi, Bm, Bp, S, maps, h, lams, k1, k2, k3, k4, free_final_time):
+    """One RK4 step of the variational equations with the maps of ``_variational_maps``; lams =
+    (l0, lh, l1), the FOH weights of u_k+1 at the substep's start, middle and end. Returns the
+    new (Phi, Bm, Bp, S)."""
+    T, E0, E2, E3, W0, Wh, W1 = maps
+    l0, lh, l1 = lams
+    Phi = T @ Phi
+    Bm = T @ Bm + (1.0 - l0) * W0 + (1.0 - lh) * Wh + (1.0 - l1) * W1
+    Bp = T @ Bp + l0 * W0 + lh * Wh + l1 * W1
+    if free_final_time:
+        S = T @ S + (h / 6.0) * (E0 @ k1 + E2 @ k2 + E3 @ k3 + k4)
+    return Phi, Bm, Bp, S
+
+
+@nb.njit(cache=True)
+def discretize_foh(X, U, sigma, w, p, substeps, free_final_time, jacobian_hold, linearize=True):
     """FOH discretization of dx/dtau = sigma f(x, u) on K uniform nodes, compiled.
 
     The state is propagated with full RK4 (``x_prop`` is the nonlinear flow, to RK4 accuracy). The
@@ -91,18 +99,17 @@ def discretize_foh(X, U, sigma, w, p, substeps, free_final_time, jacobian_hold):
     Jacobian per that many substeps instead of four per substep. ``substeps`` (K-1,) gives each
     interval its own number of RK4 substeps. That approximates only the linearisation,
     which steers the SCvx iterations; the defects, and hence the dynamic feasibility of a
-    converged plan, come from the exact propagation.
+    converged plan, come from the exact propagation. ``linearize=False`` propagates only
+    (``x_prop``, the same numbers; the matrices come back zero): what a candidate's defects need.
     """
     K, n = X.shape
     m = U.shape[1]
-    A_out = np.empty((K - 1, n, n))
+    A_out = np.zeros((K - 1, n, n))
     Bm_out = np.zeros((K - 1, n, m))
     Bp_out = np.zeros((K - 1, n, m))
     S_out = np.zeros((K - 1, n))
     x_prop = np.empty((K - 1, n))
     k1, k2, k3, k4, xt = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    A = np.zeros((n, n))
-    B = np.zeros((n, m))
     for k in range(K - 1):
         x = X[k].copy()
         Phi = np.eye(n)
@@ -119,12 +126,16 @@ def discretize_foh(X, U, sigma, w, p, substeps, free_final_time, jacobian_hold):
             uh = (1.0 - lams[1]) * U[k] + lams[1] * U[k + 1]
             u1 = (1.0 - lams[2]) * U[k] + lams[2] * U[k + 1]
             xmid = _rk4_stages(x, u0, uh, u1, sh, w, p, k1, k2, k3, k4, xt)
-            if i % jacobian_every == 0:
-                A, B = jacobians(xmid, uh, w, p)  # the midpoint stage
-            Phi, S = _variational_step(Phi, Bm, Bp, S, A, B, sigma, h, lams, k1, k2, k3, k4, free_final_time)
+            if linearize:
+                if i % jacobian_every == 0:
+                    A, B = jacobians(xmid, uh, w, p)  # the midpoint stage
+                    maps = _variational_maps(A, B, sigma, h)
+                Phi, Bm, Bp, S = _variational_step(Phi, Bm, Bp, S, maps, h, lams, k1, k2, k3, k4, free_final_time)
             for j in range(n):
                 x[j] = x[j] + sh / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
         x_prop[k] = x
+        if not linearize:
+            continue
         A_out[k] = Phi
         Bm_out[k] = Bm
         Bp_out[k] = Bp

@@ -35,6 +35,7 @@ from guidance.scvx_state import Run as _Run
 from guidance.scvx_state import Subproblem as _Subproblem
 from guidance.scvx_types import (
     BUILDS,
+    SOLVER_REFINEMENTS,
     STOPPING_RULES,
     TRUST_REGIONS,
     IterationRecord,
@@ -50,6 +51,7 @@ from guidance.scvx_types import (
 
 __all__ = [
     "BUILDS",
+    "SOLVER_REFINEMENTS",
     "STOPPING_RULES",
     "TRUST_REGIONS",
     "IterationRecord",
@@ -126,7 +128,18 @@ class SCvxSolver:
         return cp.sum(terms) + model["w"] + nu / st.w_v
 
     @staticmethod
-    def _trust_region(st: SCvxSettings, xh, uh, sh, ref, objective, cons):
+    def _squared_step(z, z_ref):
+        """||z - z_ref||^2 less its constant ||z_ref||^2, for the adaptive variant's penalty: cvxpy
+        canonicalizes a sum of squares of an expression (z - z_ref) with an auxiliary variable and
+        an equality per entry, of a variable directly into the QP's P; written on the variable, the
+        parafoil's re-plan subproblem loses a fifth of its KKT system and the minimiser is the same.
+        The penalised variant keeps the plain form: there the penalty is the whole trust region, and
+        in the variable form Table 3's problem came back less accurate (an AoA-bound violation of
+        1.5e-6 instead of 2e-10: the shifted objective loosens Clarabel's relative gap test)."""
+        return cp.sum_squares(z) - 2.0 * cp.sum(cp.multiply(z_ref, z))
+
+    @classmethod
+    def _trust_region(cls, st: SCvxSettings, xh, uh, sh, ref, objective, cons):
         dx = xh - ref["xh"]
         du = uh - ref["uh"]
         if st.trust_region == "penalized":
@@ -138,7 +151,7 @@ class SCvxSolver:
         if sh is not None:
             cons.append(cp.abs(sh - ref["sh"]) <= ref["eta"])
         if st.w_delta > 0:
-            objective = objective + st.w_delta * (cp.sum_squares(dx) + cp.sum_squares(du))
+            objective = objective + st.w_delta * (cls._squared_step(xh, ref["xh"]) + cls._squared_step(uh, ref["uh"]))
         return objective
 
     def _formulate(
@@ -182,14 +195,19 @@ class SCvxSolver:
 
     @staticmethod
     def _fill(sub: _Subproblem, model_vals, ref_vals, data_vals) -> None:
-        # cvxpy validates every assignment; values that did not change (the initial state, the
-        # wind directions within a solve) are skipped
+        # Values that did not change (the initial state, the wind directions within a solve) are
+        # skipped. cvxpy's setter checks each value against the parameter's attributes (sign,
+        # symmetry) with a projection and an allclose, a few ms a subproblem over ~25 parameters.
+        # These parameters (``_build_parametric``) carry no attributes: once one holds a value, a new
+        # value of the same shape is stored as a float array without that check.
         for params, vals in ((sub.params, model_vals), (sub.params, ref_vals), (sub.data_params, data_vals)):
             for k, v in vals.items():
                 par = params[k]
                 old = par.value
-                if old is None or np.shape(old) != np.shape(v) or not np.array_equal(old, v):
+                if old is None or np.ndim(old) == 0 or np.shape(old) != np.shape(v):
                     par.value = v
+                elif not np.array_equal(old, v):
+                    par.save_value(np.array(v, dtype=float))
 
     # ---- pieces of an iteration ----------------------------------------------------------------
     def _check_guess(self, K, X, U, sigma) -> tuple[np.ndarray, np.ndarray, float]:
@@ -212,9 +230,30 @@ class SCvxSolver:
             return custom(X, U, sigma, **kw)
         return discretize(self.problem.dynamics, self.problem.jacobians, X, U, sigma, **kw)
 
+    def _propagated(self, st: SCvxSettings, X, U, sigma) -> Discretization:
+        """A candidate's nonlinear propagation (its defects and merit need no more). With the
+        optional protocol hook ``propagate_intervals`` the linear model is left out until the
+        candidate becomes a reference (``_linearized``): a converged, capped or rejected
+        candidate never needs it. Without the hook, the full discretization."""
+        hook = getattr(self.problem, "propagate_intervals", None)
+        if hook is None:
+            return self._discretize(st, X, U, sigma)
+        kw = dict(hold=st.hold, free_final_time=self.problem.free_final_time, substeps=st.rk4_substeps)
+        return Discretization.propagated(hook(X, U, sigma, **kw))
+
+    def _linearized(self, st: SCvxSettings, ref: _Iterate) -> bool:
+        """Give ``ref`` its linear model if it has only its propagation; False if not finite."""
+        if ref.d.linearized:
+            return True
+        d = self._discretize(st, ref.X, ref.U, ref.sigma)
+        if not self._finite(d):
+            return False
+        ref.d = d
+        return True
+
     @staticmethod
     def _finite(d: Discretization) -> bool:
-        return all(np.all(np.isfinite(a)) for a in (d.A, d.Bm, d.Bp, d.w))
+        return all(np.all(np.isfinite(a)) for a in (d.A, d.Bm, d.Bp, d.w, d.x_prop) if a is not None)
 
     def _defects(self, d: Discretization, X) -> np.ndarray:
         return (d.x_prop - X[1:]) / self._sx[None, :]
@@ -264,9 +303,13 @@ class SCvxSolver:
         return sub, ref_vals
 
     @staticmethod
-    def _run_clarabel(st: SCvxSettings, sub: _Subproblem) -> tuple[str, float]:
+    def _clarabel_once(st: SCvxSettings, sub: _Subproblem, refine: bool) -> tuple[str, float]:
         opts = dict(
-            tol_gap_abs=st.solver_tol, tol_gap_rel=st.solver_tol, tol_feas=st.solver_tol, max_iter=st.solver_max_iter
+            tol_gap_abs=st.solver_tol,
+            tol_gap_rel=st.solver_tol,
+            tol_feas=st.solver_tol,
+            max_iter=st.solver_max_iter,
+            iterative_refinement_enable=refine,
         )
         try:
             # warm_start=False: cvxpy's default (True) hands Clarabel the previous solve's solver to
@@ -279,7 +322,18 @@ class SCvxSolver:
         stime = sub.problem.solver_stats.solve_time if sub.problem.solver_stats else None
         return status, float(stime) if stime is not None else 0.0
 
-    def _candidate(self, st: SCvxSettings, sub: _Subproblem, ref_vals, sigma_ref: float) -> _Candidate:
+    def _run_clarabel(self, st: SCvxSettings, sub: _Subproblem) -> tuple[str, float, bool]:
+        """(cvxpy status, Clarabel's solve time, retried): see ``SOLVER_REFINEMENTS``."""
+        if st.solver_refinement == "on":
+            return (*self._clarabel_once(st, sub, True), False)
+        status, stime = self._clarabel_once(st, sub, False)
+        if status == cp.OPTIMAL and sub.xh.value is not None:
+            return status, stime, False
+        logger.info("SCvx: subproblem %s without iterative refinement; solved again with it", status)
+        status, again = self._clarabel_once(st, sub, True)
+        return status, stime + again, True
+
+    def _candidate(self, st: SCvxSettings, sub: _Subproblem, ref_vals, sigma_ref: float, data) -> _Candidate:
         Xn = sub.xh.value * self._sx + self._cx
         Un = sub.uh.value * self._su + self._cu
         sn = float(sub.sh.value) * self._ss + self._cs if sub.sh is not None else sigma_ref
@@ -288,7 +342,11 @@ class SCvxSolver:
         if sub.sh is not None:
             step = max(step, abs(float(sub.sh.value) - float(ref_vals["sh"])))
         nu_norm = float(np.sum(np.abs(sub.nu.value))) / st.w_v
-        return _Candidate(Xn, Un, sn, nu_norm, step, float(sub.cost.value))
+        # the cost of the solution: the problem's numpy hook where it has one (the same function
+        # as the cvxpy expression, without walking the expression tree), else cvxpy's value
+        fast = getattr(self.problem, "cost_value", None)
+        cost = float(fast(Xn, Un, sn, data)) if fast is not None else float(sub.cost.value)
+        return _Candidate(Xn, Un, sn, nu_norm, step, cost)
 
     def _damped(self, run: _Run, ref: _Iterate, cand: _Candidate, data) -> tuple | None:
         """A step whose end the dynamics cannot propagate (non-finite, e.g. a quaternion far from
@@ -304,7 +362,7 @@ class SCvxSolver:
             X = ref.X + alpha * (cand.X - ref.X)
             U = ref.U + alpha * (cand.U - ref.U)
             sigma = ref.sigma + alpha * (cand.sigma - ref.sigma)
-            dn = self._discretize(st, X, U, sigma)
+            dn = self._propagated(st, X, U, sigma)
             if self._finite(dn):
                 return _Candidate(X, U, sigma, math.nan, alpha * cand.step, self._cost_of(X, U, sigma, data)), dn
         if st.trust_region == "adaptive" and run.eta > st.eta_min:
@@ -329,12 +387,14 @@ class SCvxSolver:
             run.eta = min(run.eta * st.grow, st.eta_max)
         return accepted, ratio
 
-    def _fail(self, run: _Run, it: int, message: str, cost, nu, step, tr, status, stime, t_it) -> None:
+    def _fail(self, run: _Run, it: int, message: str, cost, nu, step, tr, status, stime, t_it, retried) -> None:
         run.message = message
         logger.error("SCvx: %s", message)
         nan = math.nan
         run.records.append(
-            IterationRecord(it, cost, nan, nu, step, tr, False, status, stime, time.perf_counter() - t_it)
+            IterationRecord(
+                it, cost, nan, nu, step, tr, False, status, stime, time.perf_counter() - t_it, solver_retried=retried
+            )
         )
         run.status = SolveStatus.FAILED
 
@@ -348,26 +408,30 @@ class SCvxSolver:
         """One SCvx iteration about ``ref``; returns the new reference, or None when the solve stops."""
         st, pr = run.settings, self.problem
         t_it = time.perf_counter()
+        tr_value = run.eta if st.trust_region == "adaptive" else st.w_delta
+        nan = math.nan
+        if not self._linearized(st, ref):
+            msg = f"non-finite linearization about the reference of iteration {it}"
+            self._fail(run, it, msg, nan, nan, nan, tr_value, "not solved", 0.0, t_it, False)
+            return None
         data_vals = {k: np.asarray(v, dtype=float) for k, v in pr.reference_data(ref.X, ref.U, ref.sigma).items()}
         sub, ref_vals = self._subproblem(run, ref, data_vals)
-        tr_value = run.eta if st.trust_region == "adaptive" else st.w_delta
-        cvx_status, stime = self._run_clarabel(st, sub)
+        cvx_status, stime, retried = self._run_clarabel(st, sub)
         run.solver_total += stime
-        nan = math.nan
         if cvx_status not in _OK_STATUSES or sub.xh.value is None:
             msg = f"subproblem of iteration {it} failed: cvxpy status {cvx_status!r} (trust region {tr_value:g})"
-            self._fail(run, it, msg, nan, nan, nan, tr_value, cvx_status, stime, t_it)
+            self._fail(run, it, msg, nan, nan, nan, tr_value, cvx_status, stime, t_it, retried)
             return None
         if cvx_status == cp.OPTIMAL_INACCURATE:
             logger.warning("SCvx: iteration %d subproblem solved inaccurately", it)
-        cand = self._candidate(st, sub, ref_vals, ref.sigma)
-        dn = self._discretize(st, cand.X, cand.U, cand.sigma)
+        cand = self._candidate(st, sub, ref_vals, ref.sigma, data_vals)
+        dn = self._propagated(st, cand.X, cand.U, cand.sigma)
         rejected = False
         if not self._finite(dn):
             damped = self._damped(run, ref, cand, data_vals)
             if damped is None:
                 msg = f"non-finite discretization of the iteration-{it} solution"
-                self._fail(run, it, msg, cand.cost, cand.nu_norm, cand.step, tr_value, cvx_status, stime, t_it)
+                self._fail(run, it, msg, cand.cost, cand.nu_norm, cand.step, tr_value, cvx_status, stime, t_it, retried)
                 return None
             cand, dn = damped
             rejected = st.trust_region == "adaptive"
@@ -390,6 +454,7 @@ class SCvxSolver:
             ratio,
             change,
             self._defect_ratio(st, dn, cand.X),
+            retried,
         )
         run.records.append(rec)
         logger.debug(

@@ -24,6 +24,12 @@ BUILDS = ("parametric", "rebuild")
 #: iterate at most ``cost_rtol`` (stationarity; Mao, Szmuk & Acikmese's SCvx stops on the
 #: predicted decrease, the same measure of a settled cost).
 STOPPING_RULES = ("step", "feasibility_cost")
+#: Clarabel's iterative refinement of its KKT solves. "on": every solve (Clarabel's default).
+#: "retry": off, and a subproblem that Clarabel does not report solved to full accuracy is solved
+#: again with it on (``IterationRecord.solver_retried``). Refinement only sharpens the search
+#: directions; a "Solved" status is Clarabel's residual test on the data either way, and off it
+#: halves a parafoil subproblem's solve (docs/guidance.md, "Re-plan speed").
+SOLVER_REFINEMENTS = ("on", "retry")
 
 
 class SCvxError(RuntimeError):
@@ -55,6 +61,7 @@ class SCvxSettings:
     build: "parametric" (build the cvxpy problem once, refill Parameters) or "rebuild".
     solver_tol: Clarabel tol_gap_abs = tol_gap_rel = tol_feas.
     solver_max_iter: Clarabel max_iter.
+    solver_refinement: Clarabel's iterative refinement, one of ``SOLVER_REFINEMENTS`` ("on").
     stopping: the convergence test, one of ``STOPPING_RULES`` ("step", Table 3's, default).
     defect_tol: for "feasibility_cost" when the problem has no ``defect_tolerance()``: the bound on
         every scaled defect component.
@@ -81,6 +88,7 @@ class SCvxSettings:
     build: str = "rebuild"
     solver_tol: float = 1e-8
     solver_max_iter: int = 200
+    solver_refinement: str = "on"
     stopping: str = "step"
     defect_tol: float = 1e-6
     cost_rtol: float = 1e-5
@@ -114,6 +122,7 @@ class SCvxSettings:
             ("trust_region", TRUST_REGIONS),
             ("build", BUILDS),
             ("stopping", STOPPING_RULES),
+            ("solver_refinement", SOLVER_REFINEMENTS),
         ):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"SCvxSettings.{name}={getattr(self, name)!r} is not one of {allowed}")
@@ -142,6 +151,8 @@ class IterationRecord:
     cost_change: |cost - previous accepted cost| / max(|previous|, 1e-12) (NaN at the first).
     defect_ratio: max over states of (max_k |defect_k,i|) / tolerance_i, the tolerances of the
         "feasibility_cost" stopping rule (<= 1: dynamically feasible by that rule).
+    solver_retried: the subproblem was solved again with iterative refinement
+        (``solver_refinement="retry"``); ``solver_time_s`` counts both solves.
     """
 
     iteration: int
@@ -157,6 +168,7 @@ class IterationRecord:
     ratio: float | None = None
     cost_change: float = float("nan")
     defect_ratio: float = float("nan")
+    solver_retried: bool = False
 
 
 @dataclass(frozen=True, eq=False)

@@ -252,6 +252,42 @@ def test_compiled_discretization_matches_the_generic_one():
             assert np.abs(a - b).max() <= tol * np.abs(b).max(), (hold, name)
 
 
+def test_the_propagation_alone_gives_the_discretizations_numbers():
+    pr = ParafoilProblem(Model.build(), nominal_state())
+    X, U, sigma = pr.initial_guess(12)
+    U = np.clip(U + 0.1 * np.sin(np.arange(12))[:, None] * np.array([1.0, -1.0]), 0, 1)
+    full = pr.discretize(X, U, sigma, substeps=30)
+    alone = pr.propagate_intervals(X, U, sigma, substeps=30)
+    assert np.array_equal(alone, full.x_prop)
+
+
+def test_the_variational_maps_are_one_rk4_step_of_the_linear_system():
+    from guidance.parafoil_kernels import _variational_maps
+
+    rng = np.random.default_rng(3)
+    n, m, sigma, h = 15, 2, 60.0, 0.004
+    A, B = rng.normal(size=(n, n)), rng.normal(size=(n, m))
+    Y, k = rng.normal(size=(n, m)), rng.normal(size=(4, n))
+    M, Bs = sigma * A, sigma * B
+    T, E0, E2, E3, W0, Wh, W1 = _variational_maps(A, B, sigma, h)
+    l0, lh, l1 = 0.2, 0.35, 0.5  # FOH weights at the step's start, middle, end
+    # RK4 stage by stage on Y' = M Y + Bs l(tau), and on S' = M S + k(stage)
+    q1 = M @ Y + Bs * l0
+    q2 = M @ (Y + 0.5 * h * q1) + Bs * lh
+    q3 = M @ (Y + 0.5 * h * q2) + Bs * lh
+    q4 = M @ (Y + h * q3) + Bs * l1
+    want = Y + h / 6.0 * (q1 + 2 * q2 + 2 * q3 + q4)
+    np.testing.assert_allclose(T @ Y + l0 * W0 + lh * Wh + l1 * W1, want, rtol=1e-12, atol=1e-12)
+    S = rng.normal(size=n)
+    s1 = M @ S + k[0]
+    s2 = M @ (S + 0.5 * h * s1) + k[1]
+    s3 = M @ (S + 0.5 * h * s2) + k[2]
+    s4 = M @ (S + h * s3) + k[3]
+    want_s = S + h / 6.0 * (s1 + 2 * s2 + 2 * s3 + s4)
+    got_s = T @ S + h / 6.0 * (E0 @ k[0] + E2 @ k[1] + E3 @ k[2] + k[3])
+    np.testing.assert_allclose(got_s, want_s, rtol=1e-12, atol=1e-12)
+
+
 def test_drag_margin_plans_on_a_draggier_model():
     env = gym.make("TitanParafoil-v0", wind="none")
     obs, _ = env.reset(seed=0)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import cvxpy as cp
 import numpy as np
 import pytest
@@ -215,6 +217,37 @@ def test_nonlinear_pendulum_converges_to_dynamically_feasible_plan(trust_region)
     assert res2.converged and len(res2.iterations) <= 2
 
 
+@pytest.mark.parametrize("trust_region", ["penalized", "adaptive"])
+def test_solving_without_iterative_refinement_gives_the_same_plan(trust_region):
+    p = Pendulum(t_f=3.0)
+    p.x0 = np.array([1.0, 0.0])
+    st = SCvxSettings(K=15, trust_region=trust_region, max_iterations=15, build="parametric")
+    on = SCvxSolver(p, st).solve()
+    off = SCvxSolver(p, replace(st, solver_refinement="retry")).solve()
+    assert on.converged and off.converged
+    assert len(on.iterations) == len(off.iterations)
+    assert not any(r.solver_retried for r in off.iterations)
+    np.testing.assert_allclose(off.U, on.U, atol=1e-6)
+
+
+def test_a_subproblem_not_solved_without_refinement_is_solved_again_with_it(monkeypatch):
+    p = LinearProblem()
+    once = SCvxSolver._clarabel_once
+    calls = []
+
+    def inaccurate_without_refinement(st, sub, refine):
+        status, t = once(st, sub, refine)
+        calls.append(refine)
+        return (status if refine else "optimal_inaccurate"), t
+
+    monkeypatch.setattr(SCvxSolver, "_clarabel_once", staticmethod(inaccurate_without_refinement))
+    res = SCvxSolver(p, SCvxSettings(K=10, solver_refinement="retry")).solve()
+    assert res.converged
+    assert calls[:2] == [False, True]
+    assert all(r.solver_retried for r in res.iterations)
+    assert all(r.solver_status == "optimal" for r in res.iterations)
+
+
 def test_free_final_time_minimum_time_double_integrator():
     p = FreeTimeDI()
     res = SCvxSolver(p, SCvxSettings(K=21, max_iterations=20, w_delta=1.0)).solve()
@@ -255,6 +288,7 @@ def test_bad_initial_guess_shape_is_rejected():
         ("rho2", 0.1),
         ("K", 10.5),
         ("solver_tol", 1.0),
+        ("solver_refinement", "off"),
     ],
 )
 def test_settings_validation_names_the_field(field, value):
