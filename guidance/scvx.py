@@ -22,6 +22,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -315,7 +316,10 @@ class SCvxSolver:
             # warm_start=False: cvxpy's default (True) hands Clarabel the previous solve's solver to
             # update in place, which makes a solve depend on the solves before it (an expert's episode
             # on the episodes flown before it); a fresh solver per solve is reproducible
-            sub.problem.solve(solver=cp.CLARABEL, warm_start=False, **opts)
+            with warnings.catch_warnings():
+                if not refine:  # an inaccurate solve without refinement is solved again with it (_run_clarabel)
+                    warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
+                sub.problem.solve(solver=cp.CLARABEL, warm_start=False, **opts)
             status = str(sub.problem.status)
         except cp.SolverError as exc:
             status = f"solver_error: {exc}"
