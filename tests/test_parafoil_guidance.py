@@ -256,8 +256,9 @@ def test_the_propagation_alone_gives_the_discretizations_numbers():
     pr = ParafoilProblem(Model.build(), nominal_state())
     X, U, sigma = pr.initial_guess(12)
     U = np.clip(U + 0.1 * np.sin(np.arange(12))[:, None] * np.array([1.0, -1.0]), 0, 1)
-    full = pr.discretize(X, U, sigma, substeps=30)
-    alone = pr.propagate_intervals(X, U, sigma, substeps=30)
+    full = pr.discretize(X, U, sigma, substeps=60)  # 30 are too few for the fast start: RK4 diverges
+    alone = pr.propagate_intervals(X, U, sigma, substeps=60)
+    assert np.all(np.isfinite(full.x_prop))
     assert np.array_equal(alone, full.x_prop)
 
 
