@@ -5,6 +5,7 @@
     python evaluate.py --policies expert,runs/ppo_20260101-120000/best --out runs/eval_mine
     python evaluate.py --report-only runs/eval
     python evaluate.py --policies expert,homing,expert-true-model --dispersions titan --out runs/eval_disp
+    python evaluate.py --policies expert --variant expert-id=expert identify_turn_gain=true --out runs/eval_id
 
 Without --policies, the registered policies that load are evaluated and the others skipped with a
 warning; an explicit --policies list refuses to start if any of them is missing. A --policies item
@@ -13,6 +14,9 @@ or models/<name>/), labelled by the directory's name (``<run>/best`` for a best/
 --dispersions PRESET flies every policy twice on the same cells and seeds: on the exact model
 into OUT/exact_model/, then on models drawn per episode seed (the env's ``dispersions``) into OUT,
 whose report adds the dispersion study (agents/evaluation/dispersion.py).
+--variant LABEL=NAME key=value ... adds the registered policy NAME built with those keyword options
+(``load_policy(NAME, env, key=value, ...)``; values are YAML), labelled LABEL, e.g. an ablation of
+the expert's settings (``agents.expert.ExpertSettings``) beside the expert itself.
 Interrupted (Ctrl-C, SIGTERM, SIGKILL), the same command resumes. See agents/evaluation/.
 """
 
@@ -36,6 +40,7 @@ from agents.evaluation import (
     resolve_policies,
     run_study,
 )
+from agents.evaluation.config import parse_variant
 from agents.evaluation.dispersion import exact_model_config
 from titan_env.core.warmup import ensure_compiled
 
@@ -60,6 +65,14 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="comma-separated registered policy names or trained-agent directories (a train.py run directory, "
         "its best/, or models/<name>/; labelled by the directory's name, <run>/best for a best/) "
         f"(default: those of {','.join(DEFAULT_POLICIES)} that are available)",
+    )
+    p.add_argument(
+        "--variant",
+        nargs="+",
+        action="append",
+        metavar="ITEM",
+        help="LABEL=NAME key=value ...: also fly the registered policy NAME with these keyword options, "
+        "labelled LABEL (repeatable; values are YAML, e.g. --variant expert-id=expert identify_turn_gain=true)",
     )
     p.add_argument("--grid", default="paper", help=f"one of {', '.join(GRIDS)} (default: paper)")
     p.add_argument("--wind", default="titan", help=f"one of {', '.join(WINDS)} (default: titan)")
@@ -154,9 +167,14 @@ def main(argv=None) -> int:
     extra = {} if args.workers is None else {"workers": args.workers}
     try:
         policies, agent_dirs = _policies(args.policies)
+        variants = [parse_variant(items) for items in args.variant or ()]
+        taken = [label for label, _, _ in variants if label in policies]
+        if taken:
+            raise ValueError(f"--variant labels {taken} are already policies of the run; allowed: new labels")
         config = EvalConfig(
-            policies=policies,
+            policies=policies + tuple(label for label, _, _ in variants),
             agent_dirs=agent_dirs,
+            variants={label: (name, options) for label, name, options in variants},
             grid=args.grid,
             wind=args.wind,
             seeds=args.seeds,

@@ -46,7 +46,10 @@ class EvalConfig:
     recorded for the trajectory cells (nominal and the two extreme cells); bootstrap_samples /
     bootstrap_seed: the report's bootstrap; command: the command line that made the run
     (recorded, not interpreted); dispersions: the env's model dispersions preset
-    (``titan_env.dispersions.DISPERSION_PRESETS``), "none" flies the exact model.
+    (``titan_env.dispersions.DISPERSION_PRESETS``), "none" flies the exact model; variants:
+    ``{label: (name, options)}`` of registered policies built with keyword options,
+    ``load_policy(name, env, **options)`` (e.g. the expert with other settings, see
+    :func:`parse_variant`), each label one of ``policies``.
     """
 
     policies: tuple = DEFAULT_POLICIES
@@ -64,10 +67,12 @@ class EvalConfig:
     command: str = ""
     agent_dirs: tuple = ()
     dispersions: str = "none"
+    variants: tuple = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "policies", _check_labels(self.policies))
         object.__setattr__(self, "agent_dirs", _check_agent_dirs(self.agent_dirs, self.policies))
+        object.__setattr__(self, "variants", _check_variants(self.variants, self.policies, self.agent_dirs))
         if self.grid not in GRIDS:
             raise ValueError(f"grid = {self.grid!r} is unknown; allowed: {list(GRIDS)}")
         if self.wind not in WINDS:
@@ -98,7 +103,16 @@ class EvalConfig:
         d["policies"] = list(self.policies)
         d["trajectory_seeds"] = list(self.trajectory_seeds)
         d["agent_dirs"] = dict(self.agent_dirs)
+        d["variants"] = {label: {"policy": name, "options": json.loads(opts)} for label, name, opts in self.variants}
         return d
+
+    def variant(self, label: str) -> tuple[str, str]:
+        """``(registered name, options as JSON)`` of the policy labelled ``label``: its variant's,
+        or ``(label, "")`` for a plain registered policy or a trained-agent directory."""
+        for lab, name, opts in self.variants:
+            if lab == label:
+                return name, opts
+        return label, ""
 
     def result_fields(self) -> dict:
         d = self.to_dict()
@@ -107,6 +121,8 @@ class EvalConfig:
             out["agent_dirs"] = d["agent_dirs"]
         if self.dispersions != "none":  # only when set, so that directories made before it still resume
             out["dispersions"] = self.dispersions
+        if self.variants:
+            out["variants"] = d["variants"]
         return out
 
 
@@ -133,6 +149,47 @@ def _check_agent_dirs(agent_dirs, policies: tuple) -> tuple:
             f"agent_dirs labels {unknown} are not in policies {list(policies)}; allowed: labels of policies"
         )
     return pairs
+
+
+def _check_variants(variants, policies: tuple, agent_dirs: tuple) -> tuple:
+    """``((label, name, options JSON), ...)`` from ``{label: (name, options)}``, ``{label: {"policy":
+    name, "options": options}}`` (a config.json's) or such triples; ValueError naming what is wrong."""
+    items = variants.items() if isinstance(variants, dict) else ((v[0], v[1:]) for v in variants)
+    out = []
+    dirs = {k for k, _ in agent_dirs}
+    for label, spec in items:
+        if isinstance(spec, dict):
+            spec = (spec.get("policy"), spec.get("options"))
+        name, options = spec
+        if isinstance(options, str):
+            options = json.loads(options)
+        if label not in policies or label in dirs:
+            raise ValueError(
+                f"variant label {label!r} is not a policy label of {list(policies)} (or names a directory)"
+            )
+        if not isinstance(name, str) or not name or name == label:
+            raise ValueError(f"variant {label!r}: policy = {name!r}; allowed: a registered name other than the label")
+        if not isinstance(options, dict) or not all(isinstance(k, str) for k in options):
+            raise ValueError(f"variant {label!r}: options = {options!r}; allowed: a dict of keyword options")
+        try:
+            text = json.dumps(options, sort_keys=True, allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"variant {label!r}: options {options!r} are not plain JSON values: {exc}") from None
+        out.append((str(label), name, text))
+    return tuple(out)
+
+
+def parse_variant(items: Sequence[str]) -> tuple[str, str, dict]:
+    """``(label, name, options)`` from ``--variant LABEL=NAME [key=value ...]`` (values YAML, as
+    train.py's ``--prior-kwarg``), e.g. ``["expert-id=expert", "identify_turn_gain=true"]``."""
+    from agents.training.config import parse_assignments
+
+    if not items:
+        raise ValueError("--variant needs LABEL=NAME [key=value ...]")
+    label, sep, name = str(items[0]).partition("=")
+    if not sep or not label or not name:
+        raise ValueError(f"--variant {items[0]!r}; allowed: LABEL=NAME, then key=value options")
+    return label, name, parse_assignments(items[1:], f"--variant {label}")
 
 
 # -- policies given as directories -----------------------------------------------------------------
@@ -216,7 +273,8 @@ def trajectory_cells(cells: Sequence[tuple[float, float]]) -> list[tuple[float, 
 class Task:
     """One episode to fly. agent_dir: the trained-agent directory of ``policy``, or "" for a
     registered policy; dispersions: the env's ``dispersions`` preset (drawn from the episode seed, so
-    every policy flies the same model in a cell and seed)."""
+    every policy flies the same model in a cell and seed); variant_of, options: the registered
+    name and keyword options (JSON) of a variant (``EvalConfig.variants``), else "" and ""."""
 
     policy: str
     r0_scale: float
@@ -228,10 +286,17 @@ class Task:
     record_trajectory: bool
     agent_dir: str = ""
     dispersions: str = "none"
+    variant_of: str = ""
+    options: str = ""
 
     @property
     def key(self) -> tuple:
         return (self.policy, self.r0_scale, self.v0_scale, self.seed)
+
+
+def _variant_fields(config: EvalConfig, label: str) -> tuple[str, str]:
+    name, options = config.variant(label)
+    return (name, options) if options else ("", "")
 
 
 def make_tasks(config: EvalConfig) -> list[Task]:
@@ -250,6 +315,7 @@ def make_tasks(config: EvalConfig) -> list[Task]:
             (r, v) in traj and s in config.trajectory_seeds,
             dirs.get(p, ""),
             config.dispersions,
+            *_variant_fields(config, p),
         )
         for p in config.policies
         for (r, v) in cells

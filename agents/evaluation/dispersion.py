@@ -47,6 +47,7 @@ def exact_model_config(config: EvalConfig) -> EvalConfig:
         dispersions="none",
         out=str(Path(config.out) / EXACT_MODEL_DIR),
         policies=tuple(p for p in config.policies if p not in aliases),
+        variants=tuple(v for v in config.variants if v[0] not in aliases),
     )
 
 

@@ -83,6 +83,9 @@ def _header(summary: dict, cfg: dict) -> list[str]:
         ]
         if cfg.get("command"):
             lines += [f"Command: `{cfg['command']}`", ""]
+        for label, spec in (cfg.get("variants") or {}).items():
+            opts = ", ".join(f"{k}={v!r}" for k, v in spec.get("options", {}).items())
+            lines += [f"Variant `{label}`: `{spec.get('policy')}` with options ({opts or 'none'}).", ""]
     lines += [
         f"{summary['n_episodes']} episodes: {summary['n_completed']} completed, {summary['n_failed']} failed.",
         "",

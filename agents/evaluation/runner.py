@@ -50,30 +50,37 @@ def make_env(wind: str = "none", max_time: float = 200.0):
     return gym.make(ENV_ID, wind=wind, max_time=max_time)
 
 
-def load_task_policy(name: str, env, agent_dir: str = ""):
-    """The policy ``name`` (registered), or the trained agent saved in ``agent_dir``."""
+def load_task_policy(name: str, env, agent_dir: str = "", variant_of: str = "", options: str = ""):
+    """The policy ``name`` (registered), the trained agent saved in ``agent_dir``, or the variant
+    ``load_policy(variant_of, env, **json.loads(options))``."""
     import agents
 
     if agent_dir:
         return agents.load_policy(agent_kind(agent_dir), env, path=agent_dir)
+    if variant_of:
+        return agents.load_policy(variant_of, env, **json.loads(options or "{}"))
     return agents.load_policy(name, env)
 
 
-def check_policies(names: Iterable[str], env=None, agent_dirs: dict | None = None) -> dict[str, str]:
+def check_policies(
+    names: Iterable[str], env=None, agent_dirs: dict | None = None, variants: dict | None = None
+) -> dict[str, str]:
     """``{name: reason}`` for every name that is not registered or fails to load (e.g. a missing
-    model file); empty when all load. agent_dirs: ``{label: directory}`` of trained agents."""
+    model file or an unknown option); empty when all load. agent_dirs: ``{label: directory}`` of
+    trained agents; variants: ``{label: (registered name, options JSON)}``."""
     import agents
 
     env = env if env is not None else make_env()
-    agent_dirs = agent_dirs or {}
+    agent_dirs, variants = agent_dirs or {}, variants or {}
     problems = {}
     registered = agents.available_policies()
     for name in names:
-        if name not in registered and name not in agent_dirs:
+        base = variants[name][0] if name in variants else name
+        if base not in registered and name not in agent_dirs:
             problems[name] = f"not registered (registered: {registered}) and not a trained-agent directory"
             continue
         try:
-            load_task_policy(name, env, agent_dirs.get(name, ""))
+            load_task_policy(name, env, agent_dirs.get(name, ""), *variants.get(name, ("", "")))
         except Exception as exc:
             problems[name] = f"fails to load: {type(exc).__name__}: {exc}"
     return problems
@@ -172,7 +179,7 @@ class EpisodeRunner:
         policy = self._policies.get((task.wind, task.policy))
         if policy is None:
             try:
-                policy = load_task_policy(task.policy, env, task.agent_dir)
+                policy = load_task_policy(task.policy, env, task.agent_dir, task.variant_of, task.options)
             except Exception as exc:
                 row = _base_row(task)
                 row.update(failed=1, error=f"policy failed to load: {type(exc).__name__}: {exc}")
@@ -362,7 +369,9 @@ def _resume(csv_path, config: EvalConfig) -> tuple[set, list[str]]:
 def _check_up_front(config: EvalConfig, worker_setup) -> None:
     if worker_setup is not None:
         worker_setup()
-    problems = check_policies(config.policies, make_env(config.wind, config.max_time), dict(config.agent_dirs))
+    variants = {label: (name, opts) for label, name, opts in config.variants}
+    env = make_env(config.wind, config.max_time)
+    problems = check_policies(config.policies, env, dict(config.agent_dirs), variants)
     if problems:
         detail = "; ".join(f"{k}: {v}" for k, v in problems.items())
         raise ValueError(f"cannot evaluate policies {sorted(problems)}: {detail}")
