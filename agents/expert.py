@@ -32,6 +32,7 @@ from titan_env.core.frames import enu_to_ned, ned_to_enu
 from titan_env.core.layout import obs_to_state
 from titan_env.core.model import P_AERO
 from titan_env.core.validation import check_range
+from titan_env.dispersions import DISPERSION_PRESETS, IDENTIFIABLE, dispersed_model
 
 logger = logging.getLogger(__name__)
 P_CN_DA = P_AERO + 15  # C_n,delta_a in Model.p (AeroCoefficients order)
@@ -74,7 +75,16 @@ class ExpertSettings:
     turn_gain_prior_std: prior standard deviation of k (prior mean 1) [-].
     turn_gain_walk_std: random-walk intensity of k [1 / sqrt(s)].
     turn_gain_replan_change: a plan is made on the new model only once k has moved by more than
-        this from the k of the planner's model [-].
+        this from the k of the planner's model [-] (also the threshold of ``identify``'s multipliers).
+    identify: names of model parameters (entries of ``titan_env.dispersions.IDENTIFIABLE``: the
+        aerodynamic coefficients, canopy area and surface density) whose multipliers on the nominal
+        model the filter also estimates (an extended Kalman filter on (w, multipliers); the
+        sensitivities by finite differences of the one-step flow); plans, LQR gains and the
+        filter's predictions use the nominal model with the estimated multipliers. Empty: none.
+        Not with ``identify_turn_gain`` (which is ``identify=("Cn_da",)`` with its own prior).
+    identify_prior: the 1-sigma prior spreads of those multipliers (prior mean 1): a dispersions
+        preset name (``titan_env.dispersions.DISPERSION_PRESETS``): the designer's own statement
+        of how uncertain the model is, never the simulator's draw.
     """
 
     replan_interval: float | None = 3.0
@@ -94,6 +104,8 @@ class ExpertSettings:
     turn_gain_prior_std: float = 0.2
     turn_gain_walk_std: float = 0.002
     turn_gain_replan_change: float = 0.02
+    identify: tuple = ()
+    identify_prior: str = "titan"
 
     def __post_init__(self) -> None:
         if self.replan_trust_region not in TRUST_REGIONS:
@@ -117,6 +129,23 @@ class ExpertSettings:
         check_range(self, "turn_gain_prior_std", 0.0, 10.0, lo_open=True)
         check_range(self, "turn_gain_walk_std", 0.0, 10.0)
         check_range(self, "turn_gain_replan_change", 0.0, 10.0)
+        object.__setattr__(self, "identify", tuple(self.identify))
+        bad = [n for n in self.identify if n not in IDENTIFIABLE]
+        if bad or len(set(self.identify)) != len(self.identify):
+            raise ValueError(
+                f"ExpertSettings.identify = {list(self.identify)}; allowed: distinct names of {list(IDENTIFIABLE)}"
+            )
+        if self.identify and self.identify_turn_gain:
+            raise ValueError("ExpertSettings: identify and identify_turn_gain together; allowed: one of them")
+        if self.identify_prior not in DISPERSION_PRESETS:
+            raise ValueError(
+                f"ExpertSettings.identify_prior = {self.identify_prior!r}; allowed: one of {list(DISPERSION_PRESETS)}"
+            )
+        if self.identify and any(DISPERSION_PRESETS[self.identify_prior].sigma(n) <= 0 for n in self.identify):
+            raise ValueError(
+                f"ExpertSettings.identify_prior = {self.identify_prior!r} gives a zero spread to one of "
+                f"{list(self.identify)}; allowed: a preset that disperses them"
+            )
         if len(self.measurement_std) != 3 or not all(s > 0 for s in self.measurement_std):
             raise ValueError(
                 f"ExpertSettings.measurement_std = {self.measurement_std!r}; "
@@ -126,39 +155,73 @@ class ExpertSettings:
 
 class WindEstimator:
     """Kalman filter on a constant-in-time, random-walk wind w (3,) NED; with
-    ``settings.identify_turn_gain`` also on the turn-authority multiplier k (extended Kalman filter
-    on (w, k); ``k`` stays 1 otherwise)."""
+    ``settings.identify_turn_gain`` also on the turn-authority multiplier k, with
+    ``settings.identify`` on the multipliers ``m`` of those parameters (an extended Kalman filter
+    on (w, k) or (w, m); ``k`` stays 1 and ``m`` empty otherwise).
+
+    ``p`` (the nominal model's parameter vector) and ``dp`` ((len(p), len(identify)): its change
+    per unit of each multiplier) are needed with ``identify``; the filter then predicts with
+    ``p + dp @ (m - 1)``, exact for the aerodynamic coefficients, which enter ``p`` linearly."""
 
     _rows = np.r_[0:6, 10:13]
-    _dk = 1e-3  # finite-difference step of the sensitivity to k
+    _dk = 1e-3  # finite-difference step of the sensitivity to k and m
 
-    def __init__(self, settings: ExpertSettings) -> None:
+    def __init__(self, settings: ExpertSettings, p: np.ndarray | None = None, dp: np.ndarray | None = None) -> None:
         self.s = settings
         self.w = np.zeros(3)
         self.k = 1.0
-        n = 4 if settings.identify_turn_gain else 3
+        names = settings.identify
+        self.m = np.ones(len(names))
+        self._p0, self._dp = p, dp
+        if names and (p is None or dp is None or dp.shape != (len(p), len(names))):
+            raise ValueError("WindEstimator: identify needs the nominal p and dp of shape (len(p), len(identify))")
+        n = 3 + (1 if settings.identify_turn_gain else 0) + len(names)
         self.P = np.eye(n) * settings.wind_prior_std**2
-        if n == 4:
+        if settings.identify_turn_gain:
             self.P[3, 3] = settings.turn_gain_prior_std**2
+        spreads = DISPERSION_PRESETS[settings.identify_prior]
+        for i, name in enumerate(names):
+            self.P[3 + i, 3 + i] = spreads.sigma(name) ** 2
         sp, sv, sr = settings.measurement_std
         self.R = np.diag([sp**2] * 3 + [sv**2] * 3 + [sr**2] * 3)
 
+    def model_p(self, p: np.ndarray) -> np.ndarray:
+        """The parameter vector the filter predicts with: p with C_n,delta_a x k, or the nominal
+        p with the estimated multipliers."""
+        if self.m.size:
+            return self._p0 + self._dp @ (self.m - 1.0)
+        return turn_scaled(p, self.k)
+
     def update(self, x_prev, u_prev, x_obs, p, dt, substeps) -> None:
-        walk = [self.s.wind_walk_std**2] * 3 + [self.s.turn_gain_walk_std**2] * (self.P.shape[0] - 3)
+        extra = self.P.shape[0] - 3
+        walk = [self.s.wind_walk_std**2] * 3 + [self.s.turn_gain_walk_std**2] * extra
         self.P = self.P + np.diag(walk) * dt
-        x_pred, S = wind_sensitivity(x_prev, u_prev, self.w, turn_scaled(p, self.k), dt, substeps)
+        q = self.model_p(p)
+        x_pred, S = wind_sensitivity(x_prev, u_prev, self.w, q, dt, substeps)
         H = S[self._rows]
-        if self.P.shape[0] == 4:
+        if self.s.identify_turn_gain:
             x_k, _, _, _ = integrate(x_prev, u_prev, self.w, turn_scaled(p, self.k + self._dk), dt, substeps)
             H = np.column_stack([H, ((x_k - x_pred) / self._dk)[self._rows]])
+        elif self.m.size:
+            cols = []
+            for i in range(self.m.size):
+                x_i, _, _, _ = integrate(x_prev, u_prev, self.w, q + self._dk * self._dp[:, i], dt, substeps)
+                cols.append(((x_i - x_pred) / self._dk)[self._rows])
+            H = np.column_stack([H, *cols])
         y = (x_obs - x_pred)[self._rows]
         Sy = H @ self.P @ H.T + self.R
         K = np.linalg.solve(Sy, H @ self.P).T
         z = K @ y
         self.w = self.w + z[:3]
-        if self.P.shape[0] == 4:
+        if self.s.identify_turn_gain:
             self.k = float(np.clip(self.k + z[3], 0.3, 3.0))
+        elif self.m.size:
+            self.m = np.clip(self.m + z[3:], 0.3, 3.0)
         self.P = (np.eye(self.P.shape[0]) - K @ H) @ self.P
+
+    def multipliers(self) -> dict[str, float]:
+        """``{name: estimated multiplier}`` of ``settings.identify`` (empty without)."""
+        return {n: float(v) for n, v in zip(self.s.identify, self.m)}
 
 
 def turn_scaled(p: np.ndarray, k: float) -> np.ndarray:
@@ -240,6 +303,7 @@ class SCvxExpert:
         self._planner: ParafoilPlanner | None = None
         self._planner_key = None
         self._planner_gain = 1.0
+        self._planner_m = np.ones(len(settings.identify))
         self._episodes: list[_Episode] = []
         self._fresh = True
 
@@ -281,20 +345,51 @@ class SCvxExpert:
             self._planner = ParafoilPlanner(model, self._guidance, self._scvx, replan_trust_region=trust)
             self._planner_key = key
             self._planner_gain = 1.0
+            self._planner_m = np.ones(len(self.settings.identify))
         return self._planner
 
-    def _planning_model(self, gain: float) -> Model:
+    def _planning_model(self, gain: float, multipliers: dict | None = None) -> Model:
         """The model the planner plans on: the env's (nominal) model, with C_D0 raised by
-        ``drag_margin`` and C_n,delta_a multiplied by the identified turn gain."""
+        ``drag_margin`` and C_n,delta_a multiplied by the identified turn gain, or with the
+        identified ``multipliers`` (``identify``) and the drag margin."""
         model = self._base().model
         m = self.settings.drag_margin
+        if multipliers:
+            k = dict(multipliers)
+            k["CD0"] = k.get("CD0", 1.0) * (1 + m)
+            return dispersed_model(model, k)
         if m == 0 and gain == 1.0:
             return model
         aero = dataclasses.replace(model.aero, CD0=model.aero.CD0 * (1 + m), Cn_da=model.aero.Cn_da * gain)
         return Model.build(model.vehicle, aero, model.atmosphere)
 
+    def _parameter_sensitivity(self) -> np.ndarray:
+        """d p / d multiplier (len(p), len(identify)) of the nominal model (exact: they enter p
+        linearly), cached per model."""
+        model = self._base().model
+        key = (model.p.tobytes(), self.settings.identify)
+        if getattr(self, "_dp_key", None) != key:
+            cols = [dispersed_model(model, {n: 2.0}).p - model.p for n in self.settings.identify]
+            self._dp = np.column_stack(cols) if cols else np.zeros((model.p.size, 0))
+            self._dp_key = key
+        return self._dp
+
+    def _new_estimator(self) -> WindEstimator:
+        if not self.settings.identify:
+            return WindEstimator(self.settings)
+        return WindEstimator(self.settings, np.array(self._base().model.p, dtype=float), self._parameter_sensitivity())
+
     def _sync_turn_gain(self, planner: ParafoilPlanner, ep: _Episode) -> None:
-        """Plan on the identified turn gain once it has moved by ``turn_gain_replan_change``."""
+        """Plan on the identified turn gain (or multipliers) once it has moved by
+        ``turn_gain_replan_change``."""
+        if self.settings.identify:
+            m = ep.wind.m
+            if np.max(np.abs(m - self._planner_m)) > self.settings.turn_gain_replan_change or (
+                np.all(m == 1.0) and not np.all(self._planner_m == 1.0)
+            ):
+                planner.problem.model = self._planning_model(1.0, ep.wind.multipliers())
+                self._planner_m = m.copy()
+            return
         if not self.settings.identify_turn_gain:
             return
         k = ep.wind.k
@@ -326,6 +421,8 @@ class SCvxExpert:
         ep.stats["planner_time_max_s"] = max(ep.stats["planner_time_max_s"], dt)
         if self.settings.identify_turn_gain:
             ep.stats["turn_gain"] = ep.wind.k
+        if self.settings.identify:
+            ep.stats["identified"] = ep.wind.multipliers()
         if ep.stats["plans"] == 1:
             res = plan.result if plan is not None else None
             ep.stats["first_plan"] = {
@@ -414,7 +511,7 @@ class SCvxExpert:
         s = self.settings
         if new:
             ep.__init__()
-            ep.wind = WindEstimator(s)
+            ep.wind = self._new_estimator()
             self._estimate_wind(ep, x, base, dt, nsub, first=True)
             self._plan(ep, x, warm=False)
         else:

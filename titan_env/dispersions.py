@@ -34,6 +34,9 @@ BRAKE_COEFFICIENTS = ("CL_ds", "CD_ds", "Cl_da", "Cn_da")
 PHYSICAL_PARAMETERS = ("mass", "inertia", "s_ref", "rho0", "wind")
 #: Every dispersed parameter, in draw order: the keys of ``info["dispersion"]``.
 PARAMETERS = FORCE_COEFFICIENTS + MOMENT_COEFFICIENTS + BRAKE_COEFFICIENTS + PHYSICAL_PARAMETERS
+#: The parameters whose multipliers enter ``Model.p`` linearly (the aerodynamic coefficients): an
+#: online estimator may perturb ``p`` along them (``agents.expert.ExpertSettings.identify``).
+IDENTIFIABLE = FORCE_COEFFICIENTS + MOMENT_COEFFICIENTS + BRAKE_COEFFICIENTS
 
 
 @dataclass(frozen=True)
