@@ -77,7 +77,7 @@ class ExpertSettings:
     turn_gain_replan_change: a plan is made on the new model only once k has moved by more than
         this from the k of the planner's model [-] (also the threshold of ``identify``'s multipliers).
     identify: names of model parameters (entries of ``titan_env.dispersions.IDENTIFIABLE``: the
-        aerodynamic coefficients, canopy area and surface density) whose multipliers on the nominal
+        aerodynamic coefficients; "all" names every one) whose multipliers on the nominal
         model the filter also estimates (an extended Kalman filter on (w, multipliers); the
         sensitivities by finite differences of the one-step flow); plans, LQR gains and the
         filter's predictions use the nominal model with the estimated multipliers. Empty: none.
@@ -129,7 +129,11 @@ class ExpertSettings:
         check_range(self, "turn_gain_prior_std", 0.0, 10.0, lo_open=True)
         check_range(self, "turn_gain_walk_std", 0.0, 10.0)
         check_range(self, "turn_gain_replan_change", 0.0, 10.0)
-        object.__setattr__(self, "identify", tuple(self.identify))
+        if self.identify == "all":
+            object.__setattr__(self, "identify", IDENTIFIABLE)
+        object.__setattr__(
+            self, "identify", (self.identify,) if isinstance(self.identify, str) else tuple(self.identify)
+        )
         bad = [n for n in self.identify if n not in IDENTIFIABLE]
         if bad or len(set(self.identify)) != len(self.identify):
             raise ValueError(

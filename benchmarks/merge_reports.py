@@ -3,7 +3,7 @@ one (a paired report), then rebuild its report: ``python -m benchmarks.merge_rep
 
 Every directory must have the same grid, wind, seeds, base seed and time limit (checked); the rows
 are concatenated in the order given (a policy may appear in one directory only), the trajectories
-merged, and ``config.json`` records the policies and each source's command.
+merged, and ``config.json`` records the policies, every source's variants and each source's command.
 """
 
 from __future__ import annotations
@@ -63,6 +63,10 @@ def merge(out: Path, sources: list[Path], order: list[str] | None = None) -> Non
         policies = list(order)
     cfg["config"]["policies"] = policies
     cfg["result_fields"]["policies"] = policies
+    variants = {k: v for c in cfgs for k, v in (c["config"].get("variants") or {}).items()}
+    if variants:  # each source's variants (evaluate.py --variant), so that the report names them
+        cfg["config"]["variants"] = variants
+        cfg["result_fields"]["variants"] = variants
     cfg["config"]["command"] = " ; ".join(c["config"]["command"] for c in cfgs)
     cfg["merged_from"] = [{"dir": str(s), "command": c["config"]["command"]} for s, c in zip(sources, cfgs)]
     (out / "config.json").write_text(json.dumps(cfg, indent=2))

@@ -25,6 +25,8 @@ def test_identify_settings_are_checked():
     with pytest.raises(ValueError, match="zero spread"):
         ExpertSettings(identify=("Cn_da",), identify_prior="none")
     assert ExpertSettings(identify=["CD0"]).identify == ("CD0",)
+    assert ExpertSettings(identify="CD0").identify == ("CD0",)
+    assert ExpertSettings(identify="all").identify == IDENTIFIABLE
     assert ExpertSettings().identify == ()  # off by default
 
 
