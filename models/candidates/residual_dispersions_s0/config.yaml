@@ -6,7 +6,7 @@ train_config:
   wind: titan
   start: random
   dispersions: titan
-  out: runs/residual_disp
+  out: runs/residual_disp_resume
   prior: expert
   prior_kwargs: {}
   residual_scale: null
@@ -25,7 +25,7 @@ train_config:
   eval_freq: 100000
   eval_episodes: 13
   checkpoint_freq: 50000
-  resume: null
+  resume: models/candidates/residual_dispersions_s0
   vec_env: auto
   progress_bar: false
   tensorboard: true
@@ -116,7 +116,7 @@ resolved:
     - 1.1
   - - 1.0
     - 1.2
-resumed_from: null
+resumed_from: models/candidates/residual_dispersions_s0/checkpoints/rl_model_100000_steps.zip
 versions:
   stable_baselines3: 2.9.2
   torch: 2.13.0+cpu
