@@ -23,6 +23,13 @@ register_policy(
     "homing", lambda env, **kw: __import__("agents.homing", fromlist=["HomingPolicy"]).HomingPolicy(env, **kw)
 )
 register_policy("expert", lambda env, **kw: __import__("agents.expert", fromlist=["SCvxExpert"]).SCvxExpert(env, **kw))
+# the expert that identifies the aerodynamic coefficients online (deployable: it reads only the flight)
+register_policy(
+    "expert-identify",
+    lambda env, **kw: __import__("agents.expert", fromlist=["SCvxExpert"]).SCvxExpert(
+        env, **({"identify": "all", "measurement_std": (1e-3, 1e-2, 1e-3)} | kw)
+    ),
+)
 # an analysis bound, not a deployable policy: the expert told the simulator's true wind
 register_policy(
     "expert-true-wind",

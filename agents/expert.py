@@ -243,6 +243,7 @@ class _Episode:
     def __init__(self) -> None:
         self.t = 0.0
         self.plan: Plan | None = None
+        self.plan_model = None  # the planner's model when ``plan`` was made
         self.plan_t0 = 0.0
         self.next_replan = math.inf
         self.gains: np.ndarray | None = None
@@ -403,6 +404,16 @@ class SCvxExpert:
             planner.problem.model = self._planning_model(k)
             self._planner_gain = k
 
+    @staticmethod
+    def _solve(planner: ParafoilPlanner, ep: _Episode, x: np.ndarray, warm: bool, opts: PlanOptions):
+        """(plan or None, usable): one planner call; a failed plan must not crash the flight."""
+        try:
+            plan = planner.plan(x, ep.wind.w, warm=ep.plan if warm else None, elapsed=ep.t - ep.plan_t0, options=opts)
+            return plan, plan.usable
+        except Exception as exc:
+            logger.warning("SCvx expert: planning at t = %.1f s raised %r", ep.t, exc)
+            return None, False
+
     def _plan(self, ep: _Episode, x: np.ndarray, warm: bool) -> None:
         planner = self._get_planner()
         self._sync_turn_gain(planner, ep)
@@ -413,12 +424,12 @@ class SCvxExpert:
             max_iterations=self.settings.replan_iterations if warm else None,
             first_replan=None if warm else self.settings.replan_interval,
         )
-        try:
-            plan = planner.plan(x, ep.wind.w, warm=ep.plan if warm else None, elapsed=ep.t - ep.plan_t0, options=opts)
-            ok = plan.usable
-        except Exception as exc:  # a failed plan must not crash the flight
-            logger.warning("SCvx expert: planning at t = %.1f s raised %r", ep.t, exc)
-            plan, ok = None, False
+        plan, ok = self._solve(planner, ep, x, warm, opts)
+        if warm and not ok and self.settings.identify and ep.plan_model is not planner.problem.model:
+            # the warm start was planned on another model (the estimate moved): plan afresh on this one
+            ep.stats["identify_cold_replans"] = ep.stats.get("identify_cold_replans", 0) + 1
+            cold = PlanOptions(max_iterations=None, first_replan=self.settings.replan_interval)
+            plan, ok = self._solve(planner, ep, x, False, cold)
         dt = time.perf_counter() - t0
         ep.stats["plans"] += 1
         ep.stats["planner_time"] += dt
@@ -455,6 +466,7 @@ class SCvxExpert:
             ep.stats["min_landing_error_plans"] += 1
             ep.stats["fell_back_to_min_landing_error"] = True
         ep.plan, ep.plan_t0, ep.next_replan = plan, ep.t, ep.t + self._interval(plan.t_f)
+        ep.plan_model = planner.problem.model
         ep.gains = self._lqr_gains(plan) if self.settings.lqr else None
 
     def _wind_changed(self, ep: _Episode) -> bool:

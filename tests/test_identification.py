@@ -68,3 +68,14 @@ def test_the_filter_learns_a_model_that_predicts_the_dispersed_flight():
         x = x_new
     assert np.median(errors_id) < 0.05 * np.median(errors_nominal)  # measured: 0.001
     assert set(est.multipliers()) == set(IDENTIFIABLE) and all(0.3 <= v <= 3.0 for v in est.multipliers().values())
+
+
+def test_expert_identify_is_registered_with_the_measured_settings():
+    """``load_policy("expert-identify", env)``: the settings of docs/results/identify_dispersions_paper_grid."""
+    import agents
+
+    env = gym.make("TitanParafoil-v0")
+    policy = agents.load_policy("expert-identify", env)
+    assert policy.settings.identify == IDENTIFIABLE
+    assert policy.settings.measurement_std == (1e-3, 1e-2, 1e-3)
+    assert agents.load_policy("expert-identify", env, identify=("Cn_da",)).settings.identify == ("Cn_da",)
