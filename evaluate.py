@@ -16,7 +16,8 @@ into OUT/exact_model/, then on models drawn per episode seed (the env's ``disper
 whose report adds the dispersion study (agents/evaluation/dispersion.py).
 --variant LABEL=NAME key=value ... adds the registered policy NAME built with those keyword options
 (``load_policy(NAME, env, key=value, ...)``; values are YAML), labelled LABEL, e.g. an ablation of
-the expert's settings (``agents.expert.ExpertSettings``) beside the expert itself.
+the expert's settings (``agents.expert.ExpertSettings``) beside the expert itself; with --variant
+and no --policies, only the variants fly.
 Interrupted (Ctrl-C, SIGTERM, SIGKILL), the same command resumes. See agents/evaluation/.
 """
 
@@ -72,7 +73,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         action="append",
         metavar="ITEM",
         help="LABEL=NAME key=value ...: also fly the registered policy NAME with these keyword options, "
-        "labelled LABEL (repeatable; values are YAML, e.g. --variant expert-id=expert identify_turn_gain=true)",
+        "labelled LABEL (repeatable; values are YAML, e.g. --variant expert-id=expert identify_turn_gain=true; "
+        "without --policies only the variants fly)",
     )
     p.add_argument("--grid", default="paper", help=f"one of {', '.join(GRIDS)} (default: paper)")
     p.add_argument("--wind", default="titan", help=f"one of {', '.join(WINDS)} (default: titan)")
@@ -166,8 +168,9 @@ def main(argv=None) -> int:
     command = "python " + " ".join(shlex.quote(a) for a in (sys.argv if argv is None else ["evaluate.py", *argv]))
     extra = {} if args.workers is None else {"workers": args.workers}
     try:
-        policies, agent_dirs = _policies(args.policies)
         variants = [parse_variant(items) for items in args.variant or ()]
+        # --variant without --policies flies the variants alone
+        policies, agent_dirs = _policies(args.policies) if args.policies or not variants else ((), {})
         taken = [label for label, _, _ in variants if label in policies]
         if taken:
             raise ValueError(f"--variant labels {taken} are already policies of the run; allowed: new labels")

@@ -87,3 +87,10 @@ def test_a_variant_flies_both_worlds_of_a_dispersion_study(tmp_path, evaluate_cl
         assert json.loads((d / "config.json").read_text())["config"]["variants"]["wide"]["options"] == {
             "energy_margin": 0.5
         }
+
+
+def test_variants_alone_without_policies(tmp_path, evaluate_cli):
+    out = tmp_path / "eval"
+    argv = ["--wind", "none", "--seeds", "1", "--workers", "1", "--no-progress", "--variant", "h2=homing"]
+    assert evaluate_cli.main([*argv, "--out", str(out)]) == 0
+    assert sorted(set(read_results(out / "results.csv")["policy"])) == ["h2"]
