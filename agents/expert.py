@@ -309,6 +309,7 @@ class SCvxExpert:
         self._planner_key = None
         self._planner_gain = 1.0
         self._planner_m = np.ones(len(settings.identify))
+        self._dp, self._dp_key = None, None  # _parameter_sensitivity's cache
         self._episodes: list[_Episode] = []
         self._fresh = True
 
@@ -373,7 +374,7 @@ class SCvxExpert:
         linearly), cached per model."""
         model = self._base().model
         key = (model.p.tobytes(), self.settings.identify)
-        if getattr(self, "_dp_key", None) != key:
+        if self._dp_key != key:
             cols = [dispersed_model(model, {n: 2.0}).p - model.p for n in self.settings.identify]
             self._dp = np.column_stack(cols) if cols else np.zeros((model.p.size, 0))
             self._dp_key = key

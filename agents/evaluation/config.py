@@ -107,12 +107,12 @@ class EvalConfig:
         return d
 
     def variant(self, label: str) -> tuple[str, str]:
-        """``(registered name, options as JSON)`` of the policy labelled ``label``: its variant's,
-        or ``(label, "")`` for a plain registered policy or a trained-agent directory."""
+        """``(registered name, options as JSON)`` of the variant labelled ``label``, or ``("", "")``
+        for a plain registered policy or a trained-agent directory (``Task.variant_of, options``)."""
         for lab, name, opts in self.variants:
             if lab == label:
                 return name, opts
-        return label, ""
+        return "", ""
 
     def result_fields(self) -> dict:
         d = self.to_dict()
@@ -294,11 +294,6 @@ class Task:
         return (self.policy, self.r0_scale, self.v0_scale, self.seed)
 
 
-def _variant_fields(config: EvalConfig, label: str) -> tuple[str, str]:
-    name, options = config.variant(label)
-    return (name, options) if options else ("", "")
-
-
 def make_tasks(config: EvalConfig) -> list[Task]:
     cells = grid_cells(config.grid)
     traj = set(trajectory_cells(cells))
@@ -315,7 +310,7 @@ def make_tasks(config: EvalConfig) -> list[Task]:
             (r, v) in traj and s in config.trajectory_seeds,
             dirs.get(p, ""),
             config.dispersions,
-            *_variant_fields(config, p),
+            *config.variant(p),
         )
         for p in config.policies
         for (r, v) in cells
