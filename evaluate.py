@@ -34,6 +34,7 @@ from agents.evaluation import (
     DEFAULT_POLICIES,
     DISPERSION_PRESETS,
     GRIDS,
+    REFERENCE_POLICY,
     WINDS,
     EvalConfig,
     build_report,
@@ -89,6 +90,13 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--backend", default="local", help=f"one of {', '.join(BACKENDS)} (default: local)")
     p.add_argument("--base-seed", type=int, default=0, help="root of the episode seeds (default: 0)")
     p.add_argument("--out", default="runs/eval", help="output directory (default: runs/eval)")
+    p.add_argument(
+        "--paired-with",
+        metavar="POLICIES",
+        help=f"comma-separated policies of the run that the report pairs every other policy against "
+        f"(same cell and seed; default: {REFERENCE_POLICY}, where flown); with --report-only, rebuilds DIR's "
+        "report so and records it",
+    )
     p.add_argument("--report-only", metavar="DIR", help="rebuild report, summary and plots of DIR from its results")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("-v", "--verbose", action="store_true")
@@ -159,7 +167,7 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
     if args.report_only:
         try:
-            build_report(args.report_only)
+            build_report(args.report_only, args.paired_with)
         except ValueError as exc:
             sys.exit(f"error: {exc}")
         print(f"rebuilt the report in {args.report_only}")
@@ -186,6 +194,7 @@ def main(argv=None) -> int:
             out=args.out,
             command=command,
             dispersions=args.dispersions,
+            paired_with=args.paired_with or (),
             **extra,
         )
     except ValueError as exc:

@@ -23,7 +23,7 @@ SAME = ("grid", "wind", "seeds", "base_seed", "max_time", "dispersions")
 DEFAULTS = {"dispersions": "none"}  # a directory written before the option existed
 
 
-def merge(out: Path, sources: list[Path], order: list[str] | None = None) -> None:
+def merge(out: Path, sources: list[Path], order: list[str] | None = None, paired_with: str | None = None) -> None:
     cfgs = [json.loads((s / "config.json").read_text()) for s in sources]
     first = cfgs[0]["config"]
     for s, c in zip(sources[1:], cfgs[1:]):
@@ -71,7 +71,10 @@ def merge(out: Path, sources: list[Path], order: list[str] | None = None) -> Non
     cfg["merged_from"] = [{"dir": str(s), "command": c["config"]["command"]} for s, c in zip(sources, cfgs)]
     (out / "config.json").write_text(json.dumps(cfg, indent=2))
     n = len(pd.concat(frames))
-    build_report(out)
+    try:
+        build_report(out, paired_with)
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}") from None
     print(f"merged {n} rows of {policies} into {out}")
 
 
@@ -80,10 +83,16 @@ def main(argv=None) -> int:
     ap.add_argument("out", type=Path)
     ap.add_argument("sources", type=Path, nargs="+")
     ap.add_argument("--order", default="", help="comma-separated policy order of the report (default: as merged)")
+    ap.add_argument(
+        "--paired-with",
+        default=None,
+        help="comma-separated merged policies the report pairs the others against "
+        "(default: the first source's, else expert)",
+    )
     a = ap.parse_args(argv)
     if a.out.exists() and any(a.out.iterdir()):
         ap.error(f"{a.out} exists and is not empty; allowed: a new or empty directory")
-    merge(a.out, a.sources, [p for p in a.order.split(",") if p] or None)
+    merge(a.out, a.sources, [p for p in a.order.split(",") if p] or None, a.paired_with)
     return 0
 
 

@@ -106,3 +106,11 @@ def test_paired_differences_leave_failed_pairs_out():
     assert s["paired_vs_expert"]["homing"]["n_pairs"] == 2
     assert (s["n_episodes"], s["n_failed"], s["n_completed"]) == (6, 1, 5)
     assert s["policies"]["homing"]["overall"]["n_failed"] == 1
+
+
+def test_summary_pairs_against_each_reference():
+    a, b = np.array([4.0, 3.0, 9.0]), np.array([1.0, 2.0, 3.0])
+    s = summarize(_table(a, b), n_samples=200, reference=["homing", "expert", "absent"])
+    assert s["paired_vs_homing"]["expert"]["mean"] == pytest.approx(np.mean(b - a))
+    assert s["paired_vs_expert"]["homing"]["mean"] == pytest.approx(np.mean(a - b))
+    assert "homing" not in s["paired_vs_homing"] and s["paired_vs_absent"] is None

@@ -49,7 +49,9 @@ class EvalConfig:
     (``titan_env.dispersions.DISPERSION_PRESETS``), "none" flies the exact model; variants:
     ``{label: (name, options)}`` of registered policies built with keyword options,
     ``load_policy(name, env, **options)`` (e.g. the expert with other settings, see
-    :func:`parse_variant`), each label one of ``policies``.
+    :func:`parse_variant`), each label one of ``policies``; paired_with: the policies the report
+    pairs every other policy against (same cell and seed), each one of ``policies``; empty:
+    ``REFERENCE_POLICY`` where it is flown (a report setting, not a result field).
     """
 
     policies: tuple = DEFAULT_POLICIES
@@ -68,9 +70,11 @@ class EvalConfig:
     agent_dirs: tuple = ()
     dispersions: str = "none"
     variants: tuple = ()
+    paired_with: tuple = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "policies", _check_labels(self.policies))
+        object.__setattr__(self, "paired_with", check_paired_with(self.paired_with, self.policies))
         object.__setattr__(self, "agent_dirs", _check_agent_dirs(self.agent_dirs, self.policies))
         object.__setattr__(self, "variants", _check_variants(self.variants, self.policies, self.agent_dirs))
         if self.grid not in GRIDS:
@@ -102,6 +106,7 @@ class EvalConfig:
         d = asdict(self)
         d["policies"] = list(self.policies)
         d["trajectory_seeds"] = list(self.trajectory_seeds)
+        d["paired_with"] = list(self.paired_with)
         d["agent_dirs"] = dict(self.agent_dirs)
         d["variants"] = {label: {"policy": name, "options": json.loads(opts)} for label, name, opts in self.variants}
         return d
@@ -149,6 +154,20 @@ def _check_agent_dirs(agent_dirs, policies: tuple) -> tuple:
             f"agent_dirs labels {unknown} are not in policies {list(policies)}; allowed: labels of policies"
         )
     return pairs
+
+
+def check_paired_with(paired_with, policies) -> tuple:
+    """``paired_with`` (a sequence of labels, or one comma-separated string) as a tuple of distinct
+    labels of ``policies``; ValueError naming what is wrong."""
+    items = paired_with.split(",") if isinstance(paired_with, str) else list(paired_with or ())
+    out = tuple(str(p).strip() for p in items if str(p).strip())
+    bad = [p for p in out if p not in policies]
+    if bad or len(set(out)) != len(out):
+        raise ValueError(
+            f"paired_with = {list(out)}: {'unknown ' + str(bad) if bad else 'a policy named twice'}; "
+            f"allowed: distinct labels of the policies {list(policies)}"
+        )
+    return out
 
 
 def _check_variants(variants, policies: tuple, agent_dirs: tuple) -> tuple:

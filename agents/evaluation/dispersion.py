@@ -48,6 +48,7 @@ def exact_model_config(config: EvalConfig) -> EvalConfig:
         out=str(Path(config.out) / EXACT_MODEL_DIR),
         policies=tuple(p for p in config.policies if p not in aliases),
         variants=tuple(v for v in config.variants if v[0] not in aliases),
+        paired_with=tuple(p for p in config.paired_with if p not in aliases),
     )
 
 

@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
 
 from . import dispersion, events, plots
-from .config import REFERENCE_POLICY
+from .config import REFERENCE_POLICY, check_paired_with
 from .results import RESULTS_FILE, TRAJECTORIES_FILE, load_trajectories, read_results, sort_results
 from .statistics import cell_name, failed_mask, summarize
 
@@ -25,9 +26,13 @@ def _json_clean(obj):
     return obj
 
 
-def build_report(out_dir: str | Path) -> dict:
+def build_report(out_dir: str | Path, paired_with: str | Sequence[str] | None = None) -> dict:
     """Rebuild summary.json, report.md and every plot in ``out_dir`` from results.csv (and
-    trajectories.npz, config.json if present). Returns the summary."""
+    trajectories.npz, config.json if present). Returns the summary.
+
+    paired_with: the policies every other one is paired against (labels of the results; one
+    comma-separated string or a sequence), recorded in config.json for later rebuilds; None: those
+    recorded there, else ``REFERENCE_POLICY``."""
     out = Path(out_dir)
     csv_path = out / RESULTS_FILE
     if not csv_path.exists():
@@ -35,9 +40,13 @@ def build_report(out_dir: str | Path) -> dict:
     cfg = _read_config(out)
     base_seed = cfg.get("base_seed")
     df = sort_results(read_results(csv_path, None if base_seed is None else int(base_seed)), cfg.get("policies"))
+    if paired_with is not None:
+        cfg["paired_with"] = list(check_paired_with(paired_with, tuple(dict.fromkeys(df["policy"]))))
+        _record_paired_with(out, cfg["paired_with"])
+    references = list(cfg.get("paired_with") or [REFERENCE_POLICY])
     n_samples = int(cfg.get("bootstrap_samples", 2000))
     seed = int(cfg.get("bootstrap_seed", 0))
-    summary = summarize(df, n_samples, seed)
+    summary = summarize(df, n_samples, seed, references)
     summary["guidance_events"] = events.count_events(df)
     if cfg.get("dispersions", "none") != "none":
         exact = dispersion.load_exact(out, None if base_seed is None else int(base_seed))
@@ -47,8 +56,15 @@ def build_report(out_dir: str | Path) -> dict:
     figures = plots.make_all(df, trajectories, out)
     if "dispersion_study" in summary:
         figures += dispersion.figures(df, summary["dispersion_study"], out)
-    (out / "report.md").write_text(render_markdown(df, summary, cfg, figures))
+    (out / "report.md").write_text(render_markdown(df, summary, cfg, figures, references))
     return summary
+
+
+def _record_paired_with(out: Path, paired_with: list[str]) -> None:
+    path = out / "config.json"
+    record = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
+    record.setdefault("config", {})["paired_with"] = paired_with
+    path.write_text(json.dumps(record, indent=2))
 
 
 def _fmt(x, digits: int = 2) -> str:
@@ -115,13 +131,15 @@ def _overall_table(summary: dict) -> list[str]:
     return lines
 
 
-def _paired_table(summary: dict) -> list[str]:
-    paired = summary.get("paired_vs_" + REFERENCE_POLICY)
+def _paired_table(summary: dict, references: Sequence[str] = (REFERENCE_POLICY,)) -> list[str]:
     lines: list[str] = []
-    if paired:
+    for ref in references:
+        paired = summary.get("paired_vs_" + ref)
+        if not paired:
+            continue
         lines += [
             "",
-            f"## Paired difference against `{REFERENCE_POLICY}` (miss minus expert's miss, same cell and seed) [m]",
+            f"## Paired difference against `{ref}` (miss minus {ref}'s miss, same cell and seed) [m]",
             "",
             "| policy | pairs | mean [CI] | median [CI] |",
             "|---|---|---|---|",
@@ -172,12 +190,19 @@ def _failure_table(df: pd.DataFrame) -> list[str]:
     return lines
 
 
-def render_markdown(df: pd.DataFrame, summary: dict, cfg: dict, figures: list[str]) -> str:
-    """report.md from the results table and its summary (pure)."""
+def render_markdown(
+    df: pd.DataFrame,
+    summary: dict,
+    cfg: dict,
+    figures: list[str],
+    references: Sequence[str] = (REFERENCE_POLICY,),
+) -> str:
+    """report.md from the results table and its summary (pure); a paired table for each of
+    ``references`` in the summary."""
     lines = _header(summary, cfg) + _overall_table(summary)
     if "dispersion_study" in summary:
         lines += dispersion.markdown(summary["dispersion_study"], cfg.get("dispersions", "?"))
-    lines += _paired_table(summary)
+    lines += _paired_table(summary, references)
     lines += events.markdown(summary.get("guidance_events", {}))
     lines += _cell_table(df, summary) + _failure_table(df)
     if figures:

@@ -158,15 +158,19 @@ def _paired(df: pd.DataFrame, policies: list[str], reference: str, n_samples: in
     return paired
 
 
-def summarize(df: pd.DataFrame, n_samples: int = 2000, seed: int = 0, reference: str = REFERENCE_POLICY) -> dict:
+def summarize(
+    df: pd.DataFrame, n_samples: int = 2000, seed: int = 0, reference: str | Sequence[str] = REFERENCE_POLICY
+) -> dict:
     """The summary.json content: per policy overall and per cell statistics with bootstrap CIs of
-    the median and the mean, the episode counts, and paired differences against ``reference``
-    if it is present."""
+    the median and the mean, the episode counts, and for each ``reference`` (a policy label, or
+    several) that is present, ``paired_vs_<reference>``: every other policy's paired differences
+    against it (``None`` where it is absent)."""
     policies = list(dict.fromkeys(df["policy"]))
+    references = [reference] if isinstance(reference, str) else list(reference)
     bad = failed_mask(df)
     summary: dict = {
         "policies": {},
-        "paired_vs_" + reference: None,
+        **{"paired_vs_" + r: None for r in references},
         "n_episodes": int(len(df)),
         "n_failed": int(bad.sum()),
         "n_completed": int((~bad).sum()),
@@ -178,6 +182,7 @@ def summarize(df: pd.DataFrame, n_samples: int = 2000, seed: int = 0, reference:
         for (r0, v0), cell in sub.groupby(["r0_scale", "v0_scale"], sort=True):
             cells[cell_name(r0, v0)] = {"r0_scale": float(r0), "v0_scale": float(v0), **_block(cell, n_samples, seed)}
         summary["policies"][p] = {"overall": _block(sub, n_samples, seed), "cells": cells}
-    if reference in policies and len(policies) > 1:
-        summary["paired_vs_" + reference] = _paired(df, policies, reference, n_samples, seed)
+    for r in references:
+        if r in policies and len(policies) > 1:
+            summary["paired_vs_" + r] = _paired(df, policies, r, n_samples, seed)
     return summary
