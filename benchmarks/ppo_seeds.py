@@ -14,7 +14,8 @@ Reads ``<dir>/seed_<n>/results.csv``, each written by ``evaluate.py`` for one tr
   done here as ``rliable.library`` does it: that module needs ``arch``, whose 7.x fails to import
   with pandas 3.
 
-With ``--json PATH`` it also writes the figures there. Lower is better everywhere (misses in m).
+Needs rliable (``pip install -e '.[analysis]'``). With ``--json PATH`` it also writes the figures there.
+Lower is better everywhere (misses in m).
 """
 
 from __future__ import annotations
