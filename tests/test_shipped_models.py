@@ -18,7 +18,9 @@ from agents.training.plots import plot_training
 STARTS = [(1.0, 1.0, 0), (0.8, 1.0, 1), (1.0, 1.2, 2), (1.2, 1.0, 3)]
 
 
-def _misses(env, policy, starts=STARTS) -> np.ndarray:
+def _misses(env, policy, starts=STARTS, on_action=None) -> np.ndarray:
+    """Miss distance [m] of ``policy`` on each start (inf: no touchdown); ``on_action(action)`` sees
+    every action it takes."""
     out = []
     for r0, v0, seed in starts:
         obs, _ = env.reset(seed=seed, options={"r0_scale": r0, "v0_scale": v0})
@@ -26,6 +28,8 @@ def _misses(env, policy, starts=STARTS) -> np.ndarray:
         done = False
         while not done:
             action, _ = policy.predict(obs, deterministic=True)
+            if on_action is not None:
+                on_action(action)
             obs, _, terminated, truncated, info = env.step(action)
             done = terminated or truncated
         out.append(info["miss_distance"] if terminated else np.inf)
@@ -51,12 +55,42 @@ def ppo_passes(env, policy) -> bool:
     return float(_misses(env, policy).mean()) < 5.0
 
 
+class _RecordingPrior:
+    """Passes a prior's actions through and keeps them, so that a test sees the residual's correction."""
+
+    def __init__(self, prior) -> None:
+        self.prior, self.actions = prior, []
+
+    def reset(self) -> None:
+        self.prior.reset()
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        action, state = self.prior.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+        self.actions.append(np.asarray(action, dtype=float).copy())
+        return action, state
+
+
+def _corrections(env, policy, starts) -> tuple[np.ndarray, np.ndarray]:
+    """(misses, mean |action - prior action| per channel) of the residual ``policy`` on ``starts``."""
+    prior = policy.prior
+    policy.prior = recorder = _RecordingPrior(prior)
+    corrections = []
+    try:
+        misses = _misses(env, policy, starts, lambda a: corrections.append(np.abs(a - recorder.actions[-1])))
+    finally:
+        policy.prior = prior
+    return misses, np.mean(corrections, axis=0)
+
+
 def residual_passes(env, policy) -> bool:
-    """The residual on its once-per-episode expert prior (models/README.md) lands as its prior does in
-    still air: required mean miss < 0.5 m on three starts (measured 0.15 m; a re-initialised network
-    2.1 m). The residual did not learn to improve on its prior (models/README.md), so no performance
-    check can tell it from a residual that outputs zero."""
-    return float(_misses(env, policy, STARTS[:3]).mean()) < 0.5
+    """models/README.md's residual row: the residual on the identifying expert, re-planning every 6 s, lands
+    as its prior does in still air (required mean miss < 0.05 m on three starts; measured 0.0035 m) with
+    small corrections, as trained under the dispersions (required mean |action - prior action| < 0.02 on
+    each channel; measured 0.0067 and 0.0055). A re-initialised network lands too (0.008 m: the prior's
+    re-plans absorb its offsets) but corrects 0.035 and 0.052 on average, so the check fails it; in still
+    air no miss check can tell the trained residual from one that outputs zero (models/README.md)."""
+    misses, corrections = _corrections(env, policy, STARTS[:3])
+    return float(misses.mean()) < 0.05 and bool(np.all(corrections < 0.02))
 
 
 @pytest.mark.parametrize("name, passes", [("ppo", ppo_passes), ("residual", residual_passes)])
@@ -79,7 +113,7 @@ def test_shipped_model_loads_and_acts(name):
         obs, *_ = env.step(action)
 
 
-@pytest.mark.parametrize("name", ["residual_replanning", "residual_replanning_std2"])
+@pytest.mark.parametrize("name", ["residual_plan_once", "residual_replanning", "residual_replanning_std2"])
 def test_candidate_residual_loads_from_its_folder(name):
     """models/candidates/<name> (not shipped, docs/agents.md) loads by path and acts."""
     from pathlib import Path

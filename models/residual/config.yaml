@@ -1,26 +1,31 @@
 train_config:
   agent: residual
-  timesteps: null
+  timesteps: 300000
   seed: 0
   n_envs: 2
   wind: titan
   start: random
-  out: runs/
-  prior: expert
+  dispersions: titan
+  out: runs/residual_id
+  prior: expert-identify
   prior_kwargs:
-    replan_interval: null
+    replan_interval: 6
   residual_scale: null
   hyperparams_file: /work/main/hyperparams/ppo.yml
   hyperparams: {}
   env_kwargs: {}
-  critic_warmup_steps: 0
+  critic_warmup_steps: 20000
   critic_warmup_epochs: 10
+  decision_interval: null
+  features: null
+  shaping_gamma: null
+  shaping_weight: null
   eval_freq: 50000
   eval_episodes: 13
-  checkpoint_freq: 100000
+  checkpoint_freq: 25000
   resume: null
   vec_env: auto
-  progress_bar: true
+  progress_bar: false
   tensorboard: true
   device: cpu
   torch_threads: 1
@@ -42,20 +47,29 @@ hyperparams:
   vf_coef: 0.5
   policy_kwargs: dict(log_std_init=-3, net_arch=dict(pi=[64, 64], vf=[64, 64]))
   env_kwargs:
+    start: random
+    wind: titan
     residual_scale: 0.5
 resolved:
   env_id: TitanParafoilResidual-v0
   n_envs: 2
-  n_timesteps: 500000
+  n_timesteps: 300000
   policy: MlpPolicy
   normalize:
     norm_obs: true
     norm_reward: true
     gamma: 0.999
   env_kwargs:
-    wind: titan
     start: random
+    wind: titan
+    dispersions: titan
   residual_scale: 0.5
+  training_options:
+    decision_interval: 1
+    features: false
+    shaping_gamma: null
+    shaping_weight: 1.0
+  vec_env: subproc
   train_seeds:
   - 0
   - 1

@@ -1,0 +1,108 @@
+train_config:
+  agent: residual
+  timesteps: null
+  seed: 0
+  n_envs: 2
+  wind: titan
+  start: random
+  out: runs/
+  prior: expert
+  prior_kwargs:
+    replan_interval: null
+  residual_scale: null
+  hyperparams_file: /work/main/hyperparams/ppo.yml
+  hyperparams: {}
+  env_kwargs: {}
+  critic_warmup_steps: 0
+  critic_warmup_epochs: 10
+  eval_freq: 50000
+  eval_episodes: 13
+  checkpoint_freq: 100000
+  resume: null
+  vec_env: auto
+  progress_bar: true
+  tensorboard: true
+  device: cpu
+  torch_threads: 1
+  verbose: 0
+hyperparams:
+  n_envs: 8
+  n_timesteps: 500000.0
+  policy: MlpPolicy
+  normalize: '{''norm_obs'': True, ''norm_reward'': True}'
+  n_steps: 1024
+  batch_size: 256
+  gamma: 0.999
+  gae_lambda: 0.98
+  learning_rate: 0.0001
+  ent_coef: 0.0
+  clip_range: 0.1
+  n_epochs: 10
+  max_grad_norm: 0.5
+  vf_coef: 0.5
+  policy_kwargs: dict(log_std_init=-3, net_arch=dict(pi=[64, 64], vf=[64, 64]))
+  env_kwargs:
+    residual_scale: 0.5
+resolved:
+  env_id: TitanParafoilResidual-v0
+  n_envs: 2
+  n_timesteps: 500000
+  policy: MlpPolicy
+  normalize:
+    norm_obs: true
+    norm_reward: true
+    gamma: 0.999
+  env_kwargs:
+    wind: titan
+    start: random
+  residual_scale: 0.5
+  train_seeds:
+  - 0
+  - 1
+  eval_seeds:
+  - 1000000
+  - 1000001
+  - 1000002
+  - 1000003
+  - 1000004
+  - 1000005
+  - 1000006
+  - 1000007
+  - 1000008
+  - 1000009
+  - 1000010
+  - 1000011
+  - 1000012
+  eval_cells:
+  - - 1.0
+    - 1.0
+  - - 0.8
+    - 1.0
+  - - 0.9
+    - 1.0
+  - - 0.95
+    - 1.0
+  - - 1.05
+    - 1.0
+  - - 1.1
+    - 1.0
+  - - 1.2
+    - 1.0
+  - - 1.0
+    - 0.8
+  - - 1.0
+    - 0.9
+  - - 1.0
+    - 0.95
+  - - 1.0
+    - 1.05
+  - - 1.0
+    - 1.1
+  - - 1.0
+    - 1.2
+resumed_from: null
+versions:
+  stable_baselines3: 2.9.2
+  torch: 2.13.0+cpu
+  gymnasium: 1.4.0
+  numpy: 2.4.6
