@@ -217,10 +217,11 @@ def test_agent_json_without_training_options_still_loads(tmp_path):
     _saved_ppo(tmp_path)  # agent.json without the option keys, as before they existed
     policy = load_policy("ppo", None, path=tmp_path)
     assert policy.options == TrainingOptions() and policy.raw_dim == 15
-    meta = json.loads((MODELS_DIR / "residual" / "agent.json").read_text())
-    assert not set(meta) & {"decision_interval", "features"}  # the shipped residual predates them
+    old = MODELS_DIR / "candidates" / "residual_plan_once"  # the residual shipped until session 10
+    meta = json.loads((old / "agent.json").read_text())
+    assert not set(meta) & {"decision_interval", "features"}  # it predates them
     env = gym.make(titan_env.ENV_ID, **SHORT)
-    residual = load_policy("residual", env, prior="unguided")
+    residual = load_policy("residual", env, path=str(old), prior="unguided")
     obs, _ = env.reset(seed=0)
     assert residual.predict(obs)[0].shape == (2,)
     (tmp_path / "agent.json").write_text(json.dumps({"agent": "ppo", "obs_dim": 15, "decision_interval": 0}))
