@@ -18,7 +18,8 @@ EVENTS = (
 )
 
 
-def _stats(cell) -> dict:
+def episode_stats(cell) -> dict:
+    """One episode's ``policy_stats`` cell as a dict ({} when empty or not a JSON object)."""
     if not isinstance(cell, str) or not cell:
         return {}
     try:
@@ -34,7 +35,7 @@ def count_events(df: pd.DataFrame) -> dict[str, dict[str, int]]:
     if "policy_stats" not in df.columns:
         return out
     for policy, sub in df.groupby("policy", sort=False):
-        stats = [_stats(c) for c in sub["policy_stats"]]
+        stats = [episode_stats(c) for c in sub["policy_stats"]]
         if not any(src in s for s in stats for _, src, _, _ in EVENTS):
             continue
         row = {"episodes": len(stats)}

@@ -11,7 +11,7 @@ from pathlib import Path
 import pandas as pd
 
 from ..files import write_text
-from . import dispersion, events, plots
+from . import dispersion, events, plan_times, plots
 from .config import DISPERSION_PRESETS, REFERENCE_POLICY, TRUTH_PRESETS, check_paired_with
 from .results import RESULTS_FILE, TRAJECTORIES_FILE, load_trajectories, read_record, read_results, sort_results
 from .statistics import cell_name, failed_mask, summarize
@@ -53,6 +53,8 @@ def build_report(out_dir: str | Path, paired_with: str | Sequence[str] | None = 
     seed = int(cfg.get("bootstrap_seed", 0))
     summary = summarize(df, n_samples, seed, references)
     summary["guidance_events"] = events.count_events(df)
+    times = plan_times.collect(df)
+    summary["plan_times"] = plan_times.summarize(times)
     if cfg.get("dispersions", "none") != "none":
         exact = dispersion.load_exact(out, base_seed)
         summary["dispersion_study"] = dispersion.study_summary(df, exact, n_samples, seed)
@@ -60,6 +62,8 @@ def build_report(out_dir: str | Path, paired_with: str | Sequence[str] | None = 
     write_text(out / "summary.json", json.dumps(_json_clean(summary), indent=2))
     trajectories = load_trajectories(out / TRAJECTORIES_FILE)
     figures = plots.make_all(df, trajectories, out)
+    if plan_times.figure(times, out / plan_times.FIGURE):
+        figures.append(plan_times.FIGURE)
     if "dispersion_study" in summary:
         figures += dispersion.figures(df, summary["dispersion_study"], out)
     write_text(out / "report.md", render_markdown(df, summary, cfg, figures, references))
@@ -229,6 +233,7 @@ def render_markdown(
         lines += dispersion.markdown(summary["dispersion_study"], cfg.get("dispersions", "?"))
     lines += _paired_table(summary, references)
     lines += events.markdown(summary.get("guidance_events", {}))
+    lines += plan_times.markdown(summary.get("plan_times", {}))
     lines += _cell_table(df, summary) + _failure_table(df)
     if figures:
         lines += ["", "## Figures", ""] + [f"![{Path(f).stem}]({f})" for f in figures]
