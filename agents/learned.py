@@ -297,6 +297,12 @@ class LearnedResidualPolicy(LearnedPolicy):
         if callable(reset):
             reset()
 
+    def prepare(self) -> None:
+        """The prior's ``prepare`` (an SCvx expert builds its formulations), where it has one."""
+        prepare = getattr(self.prior, "prepare", None)
+        if callable(prepare):
+            prepare()
+
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         obs = self._check(observation, self.base_dim)
         single = obs.ndim == 1

@@ -52,7 +52,10 @@ class PlanTimer:
 
 def _fly(env, policy, tasks, run_episode) -> tuple[list[float], list[float], list[float]]:
     cpu, misses, plan_times = [], [], []
-    run_episode(env, policy, tasks[0])  # compiles (numba kernels, the cvxpy builds)
+    prepare = getattr(policy, "prepare", None)
+    if callable(prepare):  # every formulation built, as an evaluation worker does
+        prepare()
+    run_episode(env, policy, tasks[0])  # compiles (numba kernels)
     for task in tasks:
         with PlanTimer() as timer:
             t0 = time.process_time()

@@ -83,7 +83,8 @@ class Plan:
     touchdown within ``reach_tolerance``; a warm re-plan within ``replan_fallback_miss`` keeps
     its warm start's finding); ``fallback``: "none", or "min_landing_error" when it flies to the
     best reachable point (``ParafoilPlanner.plan``); ``solves``, ``solver_time_total_s``: the
-    planner's SCvx solves for it and their Clarabel time."""
+    planner's SCvx solves for it and their Clarabel time; ``budget_spent``: the plan call ran out
+    of its iteration budget (``PlanOptions.iteration_budget``) and this is the best of its solves."""
 
     t: np.ndarray
     X: np.ndarray
@@ -95,6 +96,7 @@ class Plan:
     fallback: str = "none"
     solves: int = 1
     solver_time_total_s: float = 0.0
+    budget_spent: bool = False
 
     @property
     def usable(self) -> bool:

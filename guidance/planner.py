@@ -41,11 +41,18 @@ class PlanOptions:
         re-plan starts from a reference already inside its brake range. None: untightened.
     fallback: solve the minimum-landing-error problem when a cold plan cannot reach the target
         (or a plan is not usable); False returns the first solve as it is.
+    iteration_budget: the SCvx iterations this call may spend over all its solves (the first
+        solve, the polish of a cold plan, the out-of-reach chain), which bounds its time as flight
+        software needs a bounded plan time: each solve is capped at what is left, and once it is
+        spent no further solve starts and the usable plan whose commands land nearest the target
+        is returned (``Plan.budget_spent``). An iteration count rather than a clock, so that a
+        flight is the same on any machine. None: unbounded.
     """
 
     max_iterations: int | None = None
     first_replan: float | None = None
     fallback: bool = True
+    iteration_budget: int | None = None
 
     def __post_init__(self) -> None:
         if self.first_replan is not None and not (math.isfinite(self.first_replan) and self.first_replan >= 0.0):
@@ -56,6 +63,16 @@ class PlanOptions:
             raise ValueError(
                 f"PlanOptions.max_iterations = {self.max_iterations!r}; allowed: None or an int in [1, 1000]"
             )
+        if self.iteration_budget is not None and not (
+            isinstance(self.iteration_budget, int) and 1 <= self.iteration_budget <= 10000
+        ):
+            raise ValueError(
+                f"PlanOptions.iteration_budget = {self.iteration_budget!r}; allowed: None or an int in [1, 10000]"
+            )
+
+
+class _BudgetSpent(Exception):
+    """A plan call's iteration budget is spent (``PlanOptions.iteration_budget``): no solve starts."""
 
 
 class ParafoilPlanner:
@@ -109,6 +126,8 @@ class ParafoilPlanner:
         )
         self.solver = SCvxSolver(self.problem, self.scvx)
         self._results: list = []  # the SCvx results of the current plan() call
+        self._plans: list[Plan] = []  # its solves' plans
+        self._budget: int | None = None  # its iteration budget
 
     def plan(
         self,
@@ -124,9 +143,71 @@ class ParafoilPlanner:
         may be unusable (``Plan.usable``) when every solve failed."""
         opt = options if options is not None else PlanOptions()
         self._results: list = []
-        plan = self._plan(x0, wind_N, warm, elapsed, opt)
+        self._plans: list[Plan] = []
+        self._budget = opt.iteration_budget
+        try:
+            plan = self._plan(x0, wind_N, warm, elapsed, opt)
+        except _BudgetSpent:
+            plan = self._best_so_far()
         total = sum(r.solver_time_s for r in self._results)
         return dataclasses.replace(plan, solves=len(self._results), solver_time_total_s=total)
+
+    def prepare(self, x0: np.ndarray, wind_N: np.ndarray | None = None) -> int:
+        """Build now every parametric formulation a plan call can use (the cold plan's, the polish's
+        and the re-plans' trust regions, for both landings), one SCvx iteration each from the
+        constant-brake guess at x0 (15,), so that no plan in flight pays for a build (cvxpy's
+        compilation of a formulation takes seconds, the solves milliseconds). Returns how many
+        solves it made. Flight software builds its problems before release; an evaluation worker
+        calls this before its first episode."""
+        wind = np.zeros(3) if wind_N is None else np.asarray(wind_N, dtype=float)
+        K = self.scvx.K
+        variants = {(self.scvx.trust_region, self.scvx.w_delta), ("penalized", self.polish_w_delta)}
+        if self.replan_trust_region is not None or self.polish_adaptive_iterations:
+            variants.add((self.replan_trust_region or "adaptive", self.scvx.w_delta))
+        solves = 0
+        for landing in ("target", "min_error"):
+            spec = SolveSpec(x0=np.asarray(x0, dtype=float), wind_N=wind, target_N=np.zeros(2), landing=landing)
+            self.problem.spec = spec
+            X, U, sigma = self.problem.initial_guess(K)
+            per = self._interval_substeps(X, U, sigma, K)
+            self.problem.spec = dataclasses.replace(spec, interval_substeps=per)
+            for trust_region, w_delta in sorted(variants):
+                settings = dataclasses.replace(
+                    self.scvx,
+                    rk4_substeps=int(per.max()),
+                    max_iterations=1,
+                    trust_region=trust_region,
+                    w_delta=w_delta,
+                )
+                self.solver.solve((X, U, sigma), settings=settings)
+                solves += 1
+        return solves
+
+    @property
+    def last_iterations(self) -> int:
+        """The SCvx iterations the latest plan call spent over all its solves."""
+        return sum(len(r.iterations) for r in self._results)
+
+    def _iterations_left(self) -> int | None:
+        """What is left of this call's iteration budget (None: unbounded)."""
+        if self._budget is None:
+            return None
+        return self._budget - self.last_iterations
+
+    def _best_so_far(self) -> Plan:
+        """The plan of a call whose budget ran out: of its solves' plans, the usable one whose
+        commands land nearest the target (reachable when within ``reach_tolerance``), else the
+        first one, unusable."""
+        tol = self.problem.settings.reach_tolerance
+        usable = [p for p in self._plans if p.usable]
+        logger.info("planner: iteration budget of %s spent after %d solves", self._budget, len(self._results))
+        if not usable:
+            return dataclasses.replace(self._plans[0], reachable=False, budget_spent=True)
+        misses = [self.flown_miss(p) for p in usable]
+        best, miss = min(zip(usable, misses), key=lambda pm: pm[1])
+        near = miss <= tol
+        fallback = "none" if near or best.spec.landing == "target" else "min_landing_error"
+        return dataclasses.replace(best, reachable=near, fallback=fallback, budget_spent=True)
 
     def _plan(self, x0, wind_N, warm: Plan | None, elapsed: float, opt: PlanOptions) -> Plan:
         tol = self.problem.settings.reach_tolerance
@@ -193,7 +274,7 @@ class ParafoilPlanner:
         re-plans), whatever the first solve found. An analysis figure: ``flown_miss`` of the result
         is the best touchdown the planner can reach (e.g. the "least possible" column of
         ``benchmarks/steady_wind.py``)."""
-        self._results = []
+        self._results, self._plans, self._budget = [], [], None
         opt = PlanOptions()
         first = self._solve(x0, wind_N, None, 0.0, opt, np.zeros(2), "target")
         return self._best_reachable(x0, wind_N, opt, first)
@@ -255,6 +336,11 @@ class ParafoilPlanner:
             )
         kept = result
         for st in stages:
+            left = self._iterations_left()
+            if left is not None and left <= 0:
+                break
+            if left is not None:
+                st = dataclasses.replace(st, max_iterations=min(st.max_iterations, left))
             polished = self.solver.solve((result.X, result.U, result.sigma), settings=st)
             self._results.append(polished)
             merged = dataclasses.replace(
@@ -326,12 +412,19 @@ class ParafoilPlanner:
         )
         if warm is None:
             settings = dataclasses.replace(settings, stopping=self.cold_stopping, cost_rtol=self.cold_cost_rtol)
+        left = self._iterations_left()
+        if left is not None:
+            if left <= 0:
+                raise _BudgetSpent
+            settings = dataclasses.replace(settings, max_iterations=min(settings.max_iterations, left))
         result = self.solver.solve((X, U, sigma), settings=settings)
         self._results.append(result)
         if warm is None and self.polish_iterations and result.status is SolveStatus.MAX_ITERATIONS:
             result = self._polish(result, settings)
         t = np.linspace(0.0, result.sigma, K)
-        return Plan(t=t, X=result.X, U=np.clip(result.U, 0.0, 1.0), result=result, spec=spec, substeps=int(per.max()))
+        plan = Plan(t=t, X=result.X, U=np.clip(result.U, 0.0, 1.0), result=result, spec=spec, substeps=int(per.max()))
+        self._plans.append(plan)
+        return plan
 
 
 def _feasible(result: SCvxResult) -> bool:

@@ -98,6 +98,11 @@ class SCvxSolver(SubproblemFormulation):
         """The parametric builds so far, one per formulation variant (diagnostics and tests)."""
         return list(self._subs.values())
 
+    def formulations(self) -> list[tuple]:
+        """The keys of those builds: (K, hold, trust region, w_delta, w_v, the problem's
+        ``formulation_key()``)."""
+        return list(self._subs)
+
     # ---- pieces of an iteration ----------------------------------------------------------------
     def _check_guess(self, K, X, U, sigma) -> tuple[np.ndarray, np.ndarray, float]:
         n, m = self.problem.n_x, self.problem.n_u

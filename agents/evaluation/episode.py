@@ -162,6 +162,9 @@ class EpisodeRunner:
         if policy is None:
             try:
                 policy = load_task_policy(task.policy, env, task.agent_dir, task.variant_of, task.options)
+                prepare = getattr(policy, "prepare", None)
+                if callable(prepare):  # an SCvx expert builds its formulations before its first flight
+                    prepare()
             except Exception as exc:
                 row = _base_row(task)
                 row.update(failed=1, error=f"policy failed to load: {type(exc).__name__}: {exc}")

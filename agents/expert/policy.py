@@ -53,6 +53,7 @@ class _Episode:
             "fallback_law_steps": 0,
             "fallback_law_used": False,
             "stale_plans_dropped": 0,
+            "budget_spent_plans": 0,
             "plan_times_s": [],
         }
 
@@ -67,7 +68,8 @@ class SCvxExpert:
     ``plans``, ``wind_replans`` (re-plans for the first wind estimate), ``plan_failures`` (solves
     not flown), ``planner_time`` and ``planner_time_max_s`` [s], ``plan_times_s`` (every planner
     call's wall time [s], fallbacks included, in order); ``stale_plans_dropped`` (plans handed over
-    to the homing law, ``stale_plan_limit``); ``target_reachable`` (False once a plan of the
+    to the homing law, ``stale_plan_limit``); ``budget_spent_plans`` (plan calls that ran out of
+    ``plan_iteration_budget``); ``target_reachable`` (False once a plan of the
     episode found the target out of reach),
     ``min_landing_error_plans`` and ``fell_back_to_min_landing_error`` (plans flown to the best
     reachable point, ``guidance.planner``); ``fallback_law_steps`` and ``fallback_law_used``
@@ -137,6 +139,19 @@ class SCvxExpert:
     def _base(self):
         env = self.env
         return env.unwrapped if hasattr(env, "unwrapped") else env
+
+    def prepare(self) -> None:
+        """Build every formulation the planner's calls can use before the first flight (see
+        ``ParafoilPlanner.prepare``), from the env's nominal start in still air, on the planning
+        model of a first plan; an evaluation worker calls it once, so that no in-flight plan time
+        includes a build."""
+        from titan_env.scenarios import NOMINAL_R0_ENU, NOMINAL_V0_ENU
+        from titan_physics.frames import quat_from_euler
+
+        x0 = np.zeros(15)
+        x0[0:3], x0[3:6] = enu_to_ned(NOMINAL_R0_ENU), enu_to_ned(NOMINAL_V0_ENU)
+        x0[6:10] = quat_from_euler(0.0, 0.0, math.atan2(x0[4], x0[3]))  # nose along the velocity
+        self._get_planner().prepare(x0)
 
     def _get_planner(self) -> ParafoilPlanner:
         model = self._base().model
@@ -220,18 +235,23 @@ class SCvxExpert:
         opts = PlanOptions(
             max_iterations=self.settings.replan_iterations if warm else None,
             first_replan=None if warm else self.settings.replan_interval,
+            iteration_budget=self.settings.plan_iteration_budget,
         )
         plan, ok = self._solve(planner, ep, x, warm, opts)
         if warm and not ok and self.settings.identify and ep.plan_model is not planner.problem.model:
             # the warm start was planned on another model (the estimate moved): plan afresh on this one
             ep.stats["identify_cold_replans"] = ep.stats.get("identify_cold_replans", 0) + 1
-            cold = PlanOptions(max_iterations=None, first_replan=self.settings.replan_interval)
+            cold = PlanOptions(
+                first_replan=self.settings.replan_interval, iteration_budget=self.settings.plan_iteration_budget
+            )
             plan, ok = self._solve(planner, ep, x, False, cold)
         dt = time.perf_counter() - t0
         ep.stats["plans"] += 1
         ep.stats["planner_time"] += dt
         ep.stats["planner_time_max_s"] = max(ep.stats["planner_time_max_s"], dt)
         ep.stats["plan_times_s"].append(round(dt, 6))
+        if plan is not None and plan.budget_spent:
+            ep.stats["budget_spent_plans"] += 1
         if self.settings.identify_turn_gain:
             ep.stats["turn_gain"] = ep.wind.k
         if self.settings.identify:

@@ -63,6 +63,11 @@ class ExpertSettings:
     replan_iterations: SCvx iteration cap of a warm-started re-plan (the first plan of an episode
         gets the SCvx settings' own cap); a re-plan that has not converged by then is still flown
         when its virtual control is negligible, i.e. it is dynamically feasible.
+    plan_iteration_budget: the SCvx iterations one plan call may spend over all its solves (the
+        first plan with its polish, a re-plan with its out-of-reach chain; ``PlanOptions.
+        iteration_budget``): it bounds a plan's time, as a flight computer's re-plan deadline
+        needs. Once it is spent the planner returns the best usable plan of the solves it made.
+        None: unbounded.
     replan_trust_region: the SCvx trust region of warm re-plans, "adaptive" (ratio test; default)
         or "penalized" (the SCvx settings' Table 3 variant, as the first plan uses); see
         ``ParafoilPlanner``.
@@ -124,6 +129,7 @@ class ExpertSettings:
     lqr: bool = True
     drag_margin: float = 0.0
     replan_iterations: int = 5
+    plan_iteration_budget: int | None = None
     replan_trust_region: str = "adaptive"
     wind_replan_change: float | None = 0.15
     wind_replan_updates: int = 2
@@ -156,6 +162,17 @@ class ExpertSettings:
         if not (isinstance(self.wind_replan_updates, int) and 1 <= self.wind_replan_updates <= 1000):
             raise ValueError(
                 f"ExpertSettings.wind_replan_updates = {self.wind_replan_updates!r}; allowed: an int in [1, 1000]"
+            )
+        if not (isinstance(self.replan_iterations, int) and 1 <= self.replan_iterations <= 1000):
+            raise ValueError(
+                f"ExpertSettings.replan_iterations = {self.replan_iterations!r}; allowed: an int in [1, 1000]"
+            )
+        if self.plan_iteration_budget is not None and not (
+            isinstance(self.plan_iteration_budget, int) and 1 <= self.plan_iteration_budget <= 10000
+        ):
+            raise ValueError(
+                f"ExpertSettings.plan_iteration_budget = {self.plan_iteration_budget!r}; "
+                "allowed: None or an int in [1, 10000]"
             )
         check_range(self, "turn_gain_prior_std", 0.0, 10.0, lo_open=True)
         check_range(self, "turn_gain_walk_std", 0.0, 10.0)
