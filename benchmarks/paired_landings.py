@@ -1,12 +1,13 @@
 """Paired landings of two evaluate.py runs of one policy (e.g. the expert on two versions of the code).
 
-    python -m benchmarks.paired_landings BEFORE_DIR AFTER_DIR [--policy expert]
+    python -m benchmarks.paired_landings BEFORE_DIR AFTER_DIR [--policy expert] [--after-policy LABEL]
 
 Pairs the episodes of ``results.csv`` in the two run directories by (cell, seed), the episodes
 both runs flew, and prints the number of pairs, the paired miss difference (after - before: mean,
 its 95 % confidence interval by Student's t, the largest |difference|) and the largest distance
 between the two touchdown points. Episodes that did not touch down in either run are counted and
-left out.
+left out. ``--after-policy``: the label of the policy in AFTER_DIR when it differs (a variant of
+``--policy`` flown with ``evaluate.py --variant LABEL=...``).
 """
 
 from __future__ import annotations
@@ -43,14 +44,16 @@ def main() -> None:
     ap.add_argument("before")
     ap.add_argument("after")
     ap.add_argument("--policy", default="expert")
+    ap.add_argument("--after-policy", default=None, help="the policy's label in AFTER_DIR (default: --policy)")
     a = ap.parse_args()
     runs = []
-    for directory in (a.before, a.after):
+    for directory, label in ((a.before, a.policy), (a.after, a.after_policy or a.policy)):
         df = pd.read_csv(os.path.join(directory, "results.csv"))
-        runs.append(df[df["policy"] == a.policy])
+        runs.append(df[df["policy"] == label])
     r = paired(*runs)
+    name = a.policy if a.after_policy in (None, a.policy) else f"{a.after_policy} - {a.policy}"
     print(
-        f"{a.policy}: {r['pairs']} paired episodes ({r['not_down']} left out, no touchdown in a run); "
+        f"{name}: {r['pairs']} paired episodes ({r['not_down']} left out, no touchdown in a run); "
         f"miss after - before: mean {r['mean']:+.4f} m, 95 % CI [{r['ci'][0]:+.4f}, {r['ci'][1]:+.4f}] m, "
         f"max |difference| {r['max_abs']:.2e} m; touchdown points at most {r['max_touchdown_gap']:.2e} m apart"
     )

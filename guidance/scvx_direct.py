@@ -140,6 +140,12 @@ class DirectClarabel:
                 out["soc"].append(int(c.dim))
         return out
 
+    def program(self) -> tuple:
+        """The cone program as Clarabel receives it: (P upper triangle, q, A, b, cones) at the last
+        refill (benchmarks of other solvers on the same data)."""
+        P, q, A, b = self._data
+        return P.copy(), q.copy(), A.copy(), b.copy(), list(self._cones)
+
     @property
     def own_refill(self) -> bool:
         """Whether refills apply cvxpy's parameter map directly (else ``get_problem_data``)."""
