@@ -85,6 +85,24 @@ def test_steps_reproduce_the_record(name):
         np.testing.assert_array_equal(v, want, err_msg=f"{name}: {k}")
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("bad", [(np.nan, 0.0), (0.0, -np.inf)])
+def test_a_non_finite_action_raises_and_steps_nothing(dtype, bad):
+    """A NaN or inf action (of the action space's dtype or float64) raises ValueError naming it; the
+    episode is left as it was and goes on as if the bad action had never been given."""
+    env, ref = gym.make("TitanParafoil-v0"), gym.make("TitanParafoil-v0")
+    env.reset(seed=3), ref.reset(seed=3)
+    env.step(np.array([0.1, 0.2], dtype)), ref.step(np.array([0.1, 0.2], dtype))
+    with pytest.raises(ValueError, match=r"contains NaN or inf; allowed: finite values in \[-1, 1\]"):
+        env.step(np.array(bad, dtype))
+    assert env.unwrapped.time == ref.unwrapped.time
+    for got, want in zip(env.step(np.array([-0.3, 0.4], dtype)), ref.step(np.array([-0.3, 0.4], dtype))):
+        if isinstance(got, dict):
+            assert got.keys() == want.keys() and all(np.array_equal(got[k], want[k]) for k in got)
+        else:
+            np.testing.assert_array_equal(got, want)
+
+
 if __name__ == "__main__":
     if sys.argv[1:] != ["--write"]:
         sys.exit("usage: python -m tests.test_env_steps --write   (remakes tests/data/env_steps.npz)")

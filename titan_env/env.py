@@ -11,7 +11,16 @@ from gymnasium import spaces
 
 from titan_physics import dispersions as disp
 from titan_physics import truth as truths
-from titan_physics.batch import control_step, inside_bounds
+from titan_physics.batch import (
+    FALSE_GROUND,
+    NON_FINITE,
+    OK,
+    OUTSIDE_BOUNDS,
+    PROBLEMS,
+    ZERO_DIVISION,
+    env_step,
+    inside_bounds,
+)
 from titan_physics.frames import ned_to_enu
 from titan_physics.layout import (
     OBS_BASE_DIM,
@@ -33,6 +42,7 @@ from .start import check_start_airspeed, initial_state, model_for
 _POSITION_BOUND = 1e5  # [m], observation bound of each position component
 _RATE_BOUND = 1e3  # [m/s], [rad/s], observation bound of each velocity and body-rate component
 TOUCHDOWN_TOLERANCE = 1e-6  # [m], |altitude| of a touchdown state (the root-find converges to 1e-10)
+_KERNEL_ACTION_DTYPES = frozenset((np.dtype(np.float32), np.dtype(np.float64)))  # env_step takes them as given
 
 
 class NumericalError(RuntimeError):
@@ -242,6 +252,7 @@ class TitanParafoilEnv(gym.Env):
         low[OBS_BRAKES], high[OBS_BRAKES] = 0.0, 1.0
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self._bounds = np.stack([low[:OBS_BASE_DIM], high[:OBS_BASE_DIM]]).astype(np.float64)
+        self._obs_dim = n
         self._episode = self.config
         self._bind(self.config)
         self._x = None
@@ -258,6 +269,8 @@ class TitanParafoilEnv(gym.Env):
         self._nsub = cfg.integrator.substeps
         self._wind: WindModel = make_wind(cfg.wind) if isinstance(cfg.wind, str) else cfg.wind
         self._w = cfg.reward
+        self._effort_weight = cfg.reward.control_effort
+        self._time_limit = cfg.max_time - 1e-9  # [s], the truncation time, floating-point slack allowed
         self.true_model = model  # the model the simulator flies; reset() replaces it when dispersed
         self._spreads, self._dispersion = disp.resolve(cfg.dispersions), disp.nominal_multipliers()
         self.truth, self._plant, self._channel = truths.resolve(cfg.truth), None, None  # the design model flies
@@ -300,6 +313,10 @@ class TitanParafoilEnv(gym.Env):
             self._plant = truths.TruthPlant(truths.draw(self.truth, truth_rng), self.true_model)
             x = self._plant.start(x)
             self._channel = ObservationChannel(self._plant.truth.sensors, self._dt, truth_rng)
+        # whether a step's observation gets more than the compiled core's entries
+        self._obs_extras = (
+            cfg.wind_estimate_noise is not None or self._spreads.navigation_noise or self._channel is not None
+        )
         self._cur_wind = wind_sample(self._wind, 0.0, r0)
         check_start_airspeed(cfg, v0, self._cur_wind)
         self._t = 0.0
@@ -312,67 +329,107 @@ class TitanParafoilEnv(gym.Env):
         return self._obs(), info | ({"truth": self._plant.info()} if self._plant is not None else {})
 
     def step(self, action):
-        if self._x is None:
-            raise RuntimeError("call reset() before step()")
-        if self._ended is not None:
-            raise RuntimeError(f"the episode has ended ({self._ended} at t = {self._t:.3f} s); call reset() first")
-        a = as_action(action)
-        self._ended = "stopped by an error"  # until this step completes
-        obs = np.empty(self.observation_space.shape, dtype=np.float32)
-        x_new, elapsed, touched, effort = self._advance(a, obs)
+        if self._ended is not None or self._x is None:
+            raise RuntimeError(
+                "call reset() before step()"
+                if self._x is None
+                else f"the episode has ended ({self._ended} at t = {self._t:.3f} s); call reset() first"
+            )
+        if self._plant is None:  # the design model flies: one compiled call
+            x_new, obs, r_enu, v_enu, elapsed, touched, effort = self._advance_design(action)
+        else:
+            a = as_action(action)
+            self._ended = "stopped by an error"  # until this step completes
+            obs = np.empty(self.observation_space.shape, dtype=np.float32)
+            x_new, elapsed, touched, effort = self._advance(a, obs)
+            r_enu, v_enu = ned_to_enu(x_new[R_N]), ned_to_enu(x_new[V_N])
+            if touched:
+                r_enu[2] = 0.0
         self._x = x_new
         self._t += elapsed
         self._effort += effort
-        reward = -self._w.control_effort * effort
-        r_enu = ned_to_enu(x_new[R_N])
+        reward = -self._effort_weight * effort
         if not touched:
             self._cur_wind = wind_sample(self._wind, self._t, r_enu)
-        info = self._info(r_enu)
+        info = {"position_enu": r_enu, "velocity_enu": v_enu, "time": self._t}
         if touched:
-            r_enu[2] = 0.0
             miss = math.hypot(r_enu[0], r_enu[1])
             speed = math.sqrt(x_new[3] ** 2 + x_new[4] ** 2 + x_new[5] ** 2)
             reward -= self._w.miss * miss + self._w.touchdown_speed * speed
             info.update(touchdown_info(x_new, miss, speed, self._effort, self._cur_wind))
-        if self._episode.wind_estimate_noise is not None:
-            obs[OBS_WIND] = self._wind_estimate()
-        if self._spreads.navigation_noise:
-            add_navigation_noise(obs, self._spreads, self._nav_rng)
-        if self._channel is not None:
-            obs = self._channel(obs)
-        truncated = (not touched) and self._t >= self._episode.max_time - 1e-9
+        if self._obs_extras:
+            if self._episode.wind_estimate_noise is not None:
+                obs[OBS_WIND] = self._wind_estimate()
+            if self._spreads.navigation_noise:
+                add_navigation_noise(obs, self._spreads, self._nav_rng)
+            if self._channel is not None:
+                obs = self._channel(obs)
+        truncated = (not touched) and self._t >= self._time_limit
         self._ended = "terminated" if touched else ("truncated" if truncated else None)
         if self.render_mode is not None:
             self._history.append((self._t, x_new.copy()))
             if self.render_mode == "human":
                 self.render()
-        return obs, float(reward), touched, bool(truncated), info
+        return obs, float(reward), touched, truncated, info
+
+    def _advance_design(self, action):
+        """The design model's control step (``titan_physics.batch.env_step``), the state advanced in place:
+        (x_new, obs, r_enu, v_enu, elapsed, touched, effort); ValueError for a malformed action,
+        NumericalError unless the result is a valid state."""
+        if type(action) is np.ndarray and action.shape == (2,) and action.dtype in _KERNEL_ACTION_DTYPES:
+            a = action  # checked for NaN and inf in the compiled call
+        else:
+            a = as_action(action)
+        self._ended = "stopped by an error"  # until this step completes
+        x, empty = self._x, np.empty
+        obs, r_enu, v_enu = empty(self._obs_dim, np.float32), empty(3), empty(3)
+        try:
+            elapsed, touched, status, effort = env_step(
+                x,
+                a,
+                self._cur_wind,
+                self._p,
+                self._dt,
+                self._nsub,
+                self._bounds,
+                TOUCHDOWN_TOLERANCE,
+                obs,
+                r_enu,
+                v_enu,
+            )
+        except ZeroDivisionError:
+            status, elapsed = ZERO_DIVISION, 0.0
+        if status == OK:
+            return x, obs, r_enu, v_enu, elapsed, touched, effort
+        self._ended = None
+        a = as_action(action)  # raises ValueError for NaN or inf
+        self._ended = "stopped by an error"
+        altitude = f" (altitude {r_enu[2]:.4g} m)" if status == FALSE_GROUND else ""
+        raise self._divergence(PROBLEMS[status] + altitude, a, elapsed)
 
     def _advance(self, a: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, float, bool, float]:
-        """One control step of the compiled core; NumericalError unless the result is a valid state."""
-        x = self._x
+        """One control step of the truth plant; NumericalError unless the result is a valid state."""
         try:
-            if self._plant is not None:  # a truth model: x is its navigation state (15,)
-                x_new, elapsed, touched, finite, effort = self._plant.step(a, self._cur_wind, self._dt, self._nsub, obs)
-            else:
-                x_new, elapsed, touched, finite, effort = control_step(
-                    x, a, self._cur_wind, self._p, self._dt, self._nsub, obs
-                )
+            x_new, elapsed, touched, finite, effort = self._plant.step(a, self._cur_wind, self._dt, self._nsub, obs)
         except ZeroDivisionError:
-            x_new, elapsed, touched, finite, effort = x, 0.0, False, None, 0.0
+            x_new, elapsed, touched, finite, effort = self._x, 0.0, False, None, 0.0
         if finite is None:
-            problem = "a division by zero in the aerodynamics (zero airspeed)"
+            problem = PROBLEMS[ZERO_DIVISION]
         elif not finite:
-            problem = "a non-finite state"
+            problem = PROBLEMS[NON_FINITE]
         elif touched and abs(x_new[2]) > TOUCHDOWN_TOLERANCE:
-            problem = f"a false ground crossing (altitude {-x_new[2]:.4g} m)"
+            problem = f"{PROBLEMS[FALSE_GROUND]} (altitude {-x_new[2]:.4g} m)"
         elif not self._inside_bounds(obs):
-            problem = "a state outside the observation bounds"
+            problem = PROBLEMS[OUTSIDE_BOUNDS]
         else:
             return x_new, elapsed, bool(touched), effort
-        raise NumericalError(
+        raise self._divergence(problem, a, elapsed)
+
+    def _divergence(self, problem: str, a: np.ndarray, elapsed: float) -> NumericalError:
+        """The error of a step from the current state that ended in ``problem`` after ``elapsed`` [s]."""
+        return NumericalError(
             f"the integration diverged: {problem} at t = {self._t + elapsed:.3f} s after action {a.tolist()} "
-            f"from state {x.tolist()} with wind {self._cur_wind.tolist()} (ENU). The flight left the envelope "
+            f"from state {self._x.tolist()} with wind {self._cur_wind.tolist()} (ENU). The flight left the envelope "
             "the fixed-step RK4 follows (titan_env.start: airspeed * dt/substeps <= 1 m at surface density); "
             "use more integrator.substeps or a gentler wind"
         )
