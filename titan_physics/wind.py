@@ -61,8 +61,11 @@ def wind_sample(model, t: float, r_enu: np.ndarray) -> np.ndarray:
 
     A user model returning anything but a finite real 3-vector raises ValueError naming the model, the
     time and the value (not a numba error later). The common case (a float64 (3,) array) costs a few
-    hundred nanoseconds.
+    hundred nanoseconds. The models of ``WIND_MODELS`` themselves (exactly those types, validated when
+    built) return float64 (3,) arrays of finite values and pass unchecked.
     """
+    if type(model) in _OWN_MODELS:
+        return model.velocity(t, r_enu)
     w = model.velocity(t, r_enu)
     if type(w) is np.ndarray and w.dtype == np.float64 and w.shape == (3,):
         e, n, u = w.tolist()
@@ -116,6 +119,17 @@ def titan_sample(gust, dt, gust_time, std, noise, k, mean, sin, cos, altitude, r
         advance_gust(gust, dt, gust_time, std, noise[k])
     m = mean * log_profile(altitude, reference_height, roughness, depth)
     return m * sin + gust[0], m * cos + gust[1], gust[2]
+
+
+@nb.njit(cache=True)
+def titan_velocity(w_enu, realisation, dt, noise, k, mean, altitude) -> None:
+    """:func:`titan_sample` into ``w_enu`` (3,) [m/s], ENU: :meth:`TitanWind.velocity` in one compiled call,
+    of the ``realisation`` (12,) packed as (gust (3,) [m/s], advanced in place; std (3,) [m/s]; gust_time
+    [s]; sin, cos of the direction; reference_height, roughness, depth [m])."""
+    r = realisation
+    w_enu[0], w_enu[1], w_enu[2] = titan_sample(
+        r[0:3], dt, r[6], r[3:6], noise, k, mean, r[7], r[8], altitude, r[9], r[10], r[11]
+    )
 
 
 @dataclass(frozen=True)
@@ -205,6 +219,7 @@ class TitanWind(WindModel):
     over the time elapsed since the previous call, so it is independent of the control step
     (given the same call times). Calls must come with non-decreasing ``t``. The white noise is drawn
     from the realisation's generator in blocks of ``NOISE_BLOCK`` rows (same stream, fewer calls).
+    ``reset`` reads ``params`` and draws the realisation (``mean_speed``, ``direction``, the first gust).
     """
 
     params: TitanWindParams = field(default_factory=TitanWindParams)
@@ -223,14 +238,17 @@ class TitanWind(WindModel):
         self.mean_speed = float(rng.uniform(0.0, p.max_mean_speed))
         self.direction = float(rng.uniform(0.0, 2 * math.pi))
         self._sin, self._cos = math.sin(self.direction), math.cos(self.direction)
-        self._std = np.array((p.gust_std, p.gust_std, p.gust_std_vertical))
-        self._gust = self._std * rng.standard_normal(3)
+        std = np.array((p.gust_std, p.gust_std, p.gust_std_vertical))
+        gust = std * rng.standard_normal(3)
         self._t = 0.0
         self._noise = np.empty((0, 3))
         self._k = 0
+        # gust, std and the constants, packed as titan_velocity takes them (the gust advanced in place)
+        self._realisation = np.concatenate(
+            (gust, std, (p.gust_time, self._sin, self._cos, p.reference_height, p.roughness, p.depth))
+        )
 
     def velocity(self, t: float, r_enu: np.ndarray) -> np.ndarray:
-        p = self.params
         dt = t - self._t
         if dt < 0:
             raise ValueError(f"TitanWind.velocity called with t = {t} before the previous call's t = {self._t}")
@@ -241,12 +259,9 @@ class TitanWind(WindModel):
                 k = 0
             self._k = k + 1
             self._t = t
-        g, noise = self._gust, self._noise
-        h, z0, depth = p.reference_height, p.roughness, p.depth
-        m = self.mean_speed
-        return np.array(
-            titan_sample(g, dt, p.gust_time, self._std, noise, k, m, self._sin, self._cos, r_enu[2], h, z0, depth)
-        )
+        w_enu = np.empty(3)
+        titan_velocity(w_enu, self._realisation, dt, self._noise, k, self.mean_speed, r_enu[2])
+        return w_enu
 
     def mean_velocity(self, r_enu: np.ndarray) -> np.ndarray:
         """The mean (gust-free) wind (3,) [m/s], ENU, at r_enu."""
@@ -262,15 +277,16 @@ class TitanWind(WindModel):
             self.direction,
             self._sin,
             self._cos,
-            self._gust.copy(),
+            self._realisation[0:3].copy(),
             self._t,
-            self._std.copy(),
+            self._realisation[3:6].copy(),
             self._noise[self._k :].copy(),
             self._rng,
         )
 
 
 WIND_MODELS = {"none": NoWind, "constant": ConstantWind, "shear": ShearWind, "titan": TitanWind}
+_OWN_MODELS = frozenset(WIND_MODELS.values())  # wind_sample's unchecked types
 
 
 def make_wind(spec) -> WindModel:
