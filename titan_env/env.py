@@ -19,6 +19,7 @@ from titan_physics.batch import (
     PROBLEMS,
     ZERO_DIVISION,
     env_step,
+    env_step_constants,
     inside_bounds,
 )
 from titan_physics.frames import ned_to_enu
@@ -313,6 +314,7 @@ class TitanParafoilEnv(gym.Env):
             self._plant = truths.TruthPlant(truths.draw(self.truth, truth_rng), self.true_model)
             x = self._plant.start(x)
             self._channel = ObservationChannel(self._plant.truth.sensors, self._dt, truth_rng)
+        self._step_constants = env_step_constants(self._p, self._dt, self._nsub, self._bounds, TOUCHDOWN_TOLERANCE)
         # whether a step's observation gets more than the compiled core's entries
         self._obs_extras = (
             cfg.wind_estimate_noise is not None or self._spreads.navigation_noise or self._channel is not None
@@ -335,8 +337,22 @@ class TitanParafoilEnv(gym.Env):
                 if self._x is None
                 else f"the episode has ended ({self._ended} at t = {self._t:.3f} s); call reset() first"
             )
-        if self._plant is None:  # the design model flies: one compiled call
-            x_new, obs, r_enu, v_enu, elapsed, touched, effort = self._advance_design(action)
+        if self._plant is None:  # the design model flies: one compiled call, the state advanced in place
+            if type(action) is np.ndarray and action.shape == (2,) and action.dtype in _KERNEL_ACTION_DTYPES:
+                a = action  # checked for NaN and inf in the compiled call
+            else:
+                a = as_action(action)
+            self._ended = "stopped by an error"  # until this step completes
+            x_new, empty = self._x, np.empty
+            obs, r_enu, v_enu = empty(self._obs_dim, np.float32), empty(3), empty(3)
+            try:
+                elapsed, touched, status, effort = env_step(
+                    x_new, a, self._cur_wind, self._step_constants, obs, r_enu, v_enu
+                )
+            except ZeroDivisionError:
+                status, elapsed = ZERO_DIVISION, 0.0
+            if status != OK:
+                self._refuse(action, status, elapsed, r_enu)
         else:
             a = as_action(action)
             self._ended = "stopped by an error"  # until this step completes
@@ -372,35 +388,9 @@ class TitanParafoilEnv(gym.Env):
                 self.render()
         return obs, float(reward), touched, truncated, info
 
-    def _advance_design(self, action):
-        """The design model's control step (``titan_physics.batch.env_step``), the state advanced in place:
-        (x_new, obs, r_enu, v_enu, elapsed, touched, effort); ValueError for a malformed action,
-        NumericalError unless the result is a valid state."""
-        if type(action) is np.ndarray and action.shape == (2,) and action.dtype in _KERNEL_ACTION_DTYPES:
-            a = action  # checked for NaN and inf in the compiled call
-        else:
-            a = as_action(action)
-        self._ended = "stopped by an error"  # until this step completes
-        x, empty = self._x, np.empty
-        obs, r_enu, v_enu = empty(self._obs_dim, np.float32), empty(3), empty(3)
-        try:
-            elapsed, touched, status, effort = env_step(
-                x,
-                a,
-                self._cur_wind,
-                self._p,
-                self._dt,
-                self._nsub,
-                self._bounds,
-                TOUCHDOWN_TOLERANCE,
-                obs,
-                r_enu,
-                v_enu,
-            )
-        except ZeroDivisionError:
-            status, elapsed = ZERO_DIVISION, 0.0
-        if status == OK:
-            return x, obs, r_enu, v_enu, elapsed, touched, effort
+    def _refuse(self, action, status: int, elapsed: float, r_enu: np.ndarray):
+        """Raise for a design-model step that ``env_step`` refused with ``status``: ValueError for a NaN or
+        inf action (the episode goes on), else NumericalError (``r_enu``: the diverged state's position)."""
         self._ended = None
         a = as_action(action)  # raises ValueError for NaN or inf
         self._ended = "stopped by an error"

@@ -87,24 +87,34 @@ PROBLEMS = (
 BAD_ACTION = -1
 
 
+def env_step_constants(p: np.ndarray, dt: float, substeps: int, BOUNDS: np.ndarray, TOL: float) -> np.ndarray:
+    """The constants of an episode's ``env_step`` calls packed in one float64 array (one argument where five
+    would cost a fifth of the step's Python side): (dt, substeps, TOL, BOUNDS (2, 15) row by row, p)."""
+    return np.concatenate(((dt, substeps, TOL), np.ravel(BOUNDS), p)).astype(np.float64)
+
+
 @nb.njit(cache=True)
-def env_step(x, a, w_enu, p, dt, substeps, BOUNDS, TOL, obs, r_enu, v_enu):
+def env_step(x, a, w_enu, constants, obs, r_enu, v_enu):
     """The single env's step in one compiled call: the action's check, ``control_step``, the divergence
     checks of a batch row (``_divergence``) and the info's ENU position and velocity.
 
-    a: (2,) float32 or float64 actions (the action space's dtype passes without a conversion). Writes, in
-    place: the new state into ``x`` (15,) when the step is valid (status ``OK``), the observation's first
-    15 entries into ``obs`` (float32), and the new state's ENU position [m] (altitude 0 at a valid
-    touchdown) and velocity [m/s] into ``r_enu`` and ``v_enu`` (3,). Returns (elapsed [s], touched_down,
-    status, effort): status is ``OK``, ``BAD_ACTION`` (nothing stepped) or the divergence's index of
-    ``PROBLEMS`` (x unchanged); ZeroDivisionError propagates out of ``control_step`` (x unchanged).
-    Outputs are the caller's arrays: numba's boxing of a returned array costs more than the step's
-    Python side otherwise.
+    a: (2,) float32 or float64 actions (the action space's dtype passes without a conversion); constants:
+    ``env_step_constants(p, dt, substeps, BOUNDS, TOL)``. Writes, in place: the new state into ``x`` (15,)
+    when the step is valid (status ``OK``), the observation's first 15 entries into ``obs`` (float32), and
+    the new state's ENU position [m] (altitude 0 at a valid touchdown) and velocity [m/s] into ``r_enu``
+    and ``v_enu`` (3,). Returns (elapsed [s], touched_down, status, effort): status is ``OK``,
+    ``BAD_ACTION`` (nothing stepped) or the divergence's index of ``PROBLEMS`` (x unchanged);
+    ZeroDivisionError propagates out of ``control_step`` (x unchanged). Outputs are the caller's arrays:
+    numba's boxing of a returned array costs more than the step's Python side otherwise.
     """
     u = np.empty(2)
     u[0], u[1] = a[0], a[1]
     if not (np.isfinite(u[0]) and np.isfinite(u[1])):
         return 0.0, False, BAD_ACTION, 0.0
+    dt, substeps, TOL = constants[0], int(constants[1]), constants[2]
+    n = x.shape[0]
+    BOUNDS = constants[3 : 3 + 2 * n].reshape((2, n))
+    p = constants[3 + 2 * n :]
     xn, elapsed, touched, finite, effort = control_step(x, u, w_enu, p, dt, substeps, obs)
     status = _divergence(0, xn, touched, finite, obs.reshape((1, obs.shape[0])), BOUNDS, TOL)
     r_enu[0], r_enu[1], r_enu[2] = swap_enu_ned(xn[0], xn[1], xn[2])
