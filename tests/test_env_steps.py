@@ -23,7 +23,8 @@ RECORD = Path(__file__).resolve().parent / "data" / "env_steps.npz"
 #: name: (gym.make keywords, seed, steps). Episodes reset (without a seed) when they end, so the
 #: rollouts cross touchdowns and resets.
 CASES = {
-    "titan": ({}, 0, 200),
+    "titan": ({}, 0, 300),  # past the wind's first block of white noise (TitanWind.NOISE_BLOCK = 256 rows)
+    "titan_estimate": ({"wind_estimate_noise": 0.05, "r0_scale": 0.1}, 6, 200),
     "titan_low": ({"r0_scale": 0.1}, 1, 200),
     "titan_random_start": ({"start": "random", "r0_scale": 0.15}, 7, 200),
     "constant_estimate": ({"wind": "constant", "wind_estimate_noise": 0.1, "r0_scale": 0.1}, 1, 200),

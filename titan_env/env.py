@@ -20,6 +20,7 @@ from titan_physics.batch import (
     ZERO_DIVISION,
     env_step,
     env_step_constants,
+    env_step_titan,
     inside_bounds,
 )
 from titan_physics.frames import ned_to_enu
@@ -33,7 +34,7 @@ from titan_physics.layout import (
     state_to_obs,
 )
 from titan_physics.model import Model
-from titan_physics.wind import WindModel, make_wind, wind_sample
+from titan_physics.wind import TITAN_DONE, TitanWind, WindModel, make_wind, wind_sample
 
 from .actions import as_action
 from .config import PARAMETER_GROUPS, START_MODES, EnvConfig, RandomStart, RewardWeights  # noqa: F401
@@ -314,6 +315,8 @@ class TitanParafoilEnv(gym.Env):
             self._plant = truths.TruthPlant(truths.draw(self.truth, truth_rng), self.true_model)
             x = self._plant.start(x)
             self._channel = ObservationChannel(self._plant.truth.sensors, self._dt, truth_rng)
+        # a TitanWind's arrays, for env_step_titan to sample it in the step's compiled call
+        self._titan_wind = self._wind.compiled_state() if type(self._wind) is TitanWind else None
         self._step_constants = env_step_constants(self._p, self._dt, self._nsub, self._bounds, TOUCHDOWN_TOLERANCE)
         # whether a step's observation gets more than the compiled core's entries
         self._obs_extras = (
@@ -345,14 +348,24 @@ class TitanParafoilEnv(gym.Env):
             self._ended = "stopped by an error"  # until this step completes
             x_new, empty = self._x, np.empty
             obs, r_enu, v_enu = empty(self._obs_dim, np.float32), empty(3), empty(3)
+            w_next, wind = None, None
             try:
-                elapsed, touched, status, effort = env_step(
-                    x_new, a, self._cur_wind, self._step_constants, obs, r_enu, v_enu
-                )
+                if self._titan_wind is None:
+                    elapsed, touched, status, effort = env_step(
+                        x_new, a, self._cur_wind, self._step_constants, obs, r_enu, v_enu
+                    )
+                else:  # the next step's wind in the same call (as wind_sample below samples it)
+                    w_next = empty(3)
+                    elapsed, touched, status, effort, wind = env_step_titan(
+                        x_new, a, self._cur_wind, self._step_constants, obs, r_enu, v_enu, self._t, w_next,
+                        *self._titan_wind, self._wind.mean_speed,
+                    )  # fmt: skip
             except ZeroDivisionError:
                 status, elapsed = ZERO_DIVISION, 0.0
             if status != OK:
                 self._refuse(action, status, elapsed, r_enu)
+            if wind != TITAN_DONE:
+                w_next = None
         else:
             a = as_action(action)
             self._ended = "stopped by an error"  # until this step completes
@@ -361,12 +374,13 @@ class TitanParafoilEnv(gym.Env):
             r_enu, v_enu = ned_to_enu(x_new[R_N]), ned_to_enu(x_new[V_N])
             if touched:
                 r_enu[2] = 0.0
+            w_next = None
         self._x = x_new
         self._t += elapsed
         self._effort += effort
         reward = -self._effort_weight * effort
         if not touched:
-            self._cur_wind = wind_sample(self._wind, self._t, r_enu)
+            self._cur_wind = w_next if w_next is not None else wind_sample(self._wind, self._t, r_enu)
         info = {"position_enu": r_enu, "velocity_enu": v_enu, "time": self._t}
         if touched:
             miss = math.hypot(r_enu[0], r_enu[1])

@@ -45,7 +45,7 @@ import numpy as np
 
 from .dynamics import integrate
 from .frames import altitude, swap_enu_ned
-from .wind import advance_gust, log_profile
+from .wind import advance_gust, log_profile, titan_advance
 
 
 @nb.njit(cache=True)
@@ -124,6 +124,20 @@ def env_step(x, a, w_enu, constants, obs, r_enu, v_enu):
         if touched:
             r_enu[2] = 0.0
     return elapsed, touched, status, effort
+
+
+@nb.njit(cache=True)
+def env_step_titan(x, a, w_enu, constants, obs, r_enu, v_enu, t, w_next, realisation, noise, clock, mean):
+    """``env_step``, then the next step's Titan wind sampled as ``TitanWind.velocity(t + elapsed, r_enu)``
+    samples it (``titan_physics.wind.titan_advance`` on the model's ``compiled_state()`` and ``mean_speed``)
+    into ``w_next`` (3,) [m/s] ENU, unless the step touched down or was refused. t: the time [s] before the
+    step. Returns ``env_step``'s tuple and the wind's outcome: ``TITAN_DONE``, another outcome of
+    ``titan_advance`` (nothing changed: the caller samples through ``velocity``) or -1 (not sampled)."""
+    elapsed, touched, status, effort = env_step(x, a, w_enu, constants, obs, r_enu, v_enu)
+    wind = -1
+    if status == OK and not touched:
+        wind = titan_advance(w_next, realisation, noise, clock, mean, t + elapsed, r_enu[2])
+    return elapsed, touched, status, effort, wind
 
 
 @nb.njit(cache=True, inline="always")

@@ -121,15 +121,36 @@ def titan_sample(gust, dt, gust_time, std, noise, k, mean, sin, cos, altitude, r
     return m * sin + gust[0], m * cos + gust[1], gust[2]
 
 
+#: ``titan_advance``'s outcomes: the wind written and the realisation advanced; nothing done, the noise block
+#: is used up (draw the next one into ``noise`` from row 0 and call again); nothing done, ``t`` is before the
+#: previous call's.
+TITAN_DONE, TITAN_NOISE_USED_UP, TITAN_EARLY = range(3)
+
+
 @nb.njit(cache=True)
-def titan_velocity(w_enu, realisation, dt, noise, k, mean, altitude) -> None:
-    """:func:`titan_sample` into ``w_enu`` (3,) [m/s], ENU: :meth:`TitanWind.velocity` in one compiled call,
-    of the ``realisation`` (12,) packed as (gust (3,) [m/s], advanced in place; std (3,) [m/s]; gust_time
-    [s]; sin, cos of the direction; reference_height, roughness, depth [m])."""
+def titan_advance(w_enu, realisation, noise, clock, mean, t, altitude) -> int:
+    """One :class:`TitanWind` sample at time ``t`` [s] and ``altitude`` [m] into ``w_enu`` (3,) [m/s], ENU,
+    the realisation advanced in place as :meth:`TitanWind.velocity` advances it (``titan_sample``'s
+    arithmetic); returns ``TITAN_DONE``, or ``TITAN_NOISE_USED_UP`` / ``TITAN_EARLY`` with nothing changed.
+
+    realisation: (12,) gust (3,) [m/s] (advanced in place), std (3,) [m/s], gust_time [s], sin and cos of
+    the direction, reference_height, roughness, depth [m]; noise: (B, 3) the block of white noise drawn;
+    clock: (2,) the time of the previous call [s] and the next noise row (B: none left), updated in place;
+    mean: the mean wind speed at the reference height [m/s].
+    """
+    dt = t - clock[0]
+    if dt < 0:
+        return TITAN_EARLY
+    k = int(clock[1])
+    if dt > 0:
+        if k >= noise.shape[0]:
+            return TITAN_NOISE_USED_UP
+        clock[0], clock[1] = t, k + 1
     r = realisation
     w_enu[0], w_enu[1], w_enu[2] = titan_sample(
         r[0:3], dt, r[6], r[3:6], noise, k, mean, r[7], r[8], altitude, r[9], r[10], r[11]
     )
+    return TITAN_DONE
 
 
 @dataclass(frozen=True)
@@ -240,28 +261,37 @@ class TitanWind(WindModel):
         self._sin, self._cos = math.sin(self.direction), math.cos(self.direction)
         std = np.array((p.gust_std, p.gust_std, p.gust_std_vertical))
         gust = std * rng.standard_normal(3)
-        self._t = 0.0
-        self._noise = np.empty((0, 3))
-        self._k = 0
-        # gust, std and the constants, packed as titan_velocity takes them (the gust advanced in place)
+        # the arrays titan_advance works on, in place: gust, std and the constants; the noise block
+        # (none drawn yet); the previous call's time and the next noise row
         self._realisation = np.concatenate(
             (gust, std, (p.gust_time, self._sin, self._cos, p.reference_height, p.roughness, p.depth))
         )
+        self._noise = np.empty((self.NOISE_BLOCK, 3))
+        self._clock = np.array((0.0, self.NOISE_BLOCK))
 
     def velocity(self, t: float, r_enu: np.ndarray) -> np.ndarray:
-        dt = t - self._t
-        if dt < 0:
-            raise ValueError(f"TitanWind.velocity called with t = {t} before the previous call's t = {self._t}")
-        k = self._k
-        if dt > 0:
-            if k == len(self._noise):
-                self._noise = self._rng.standard_normal((self.NOISE_BLOCK, 3))
-                k = 0
-            self._k = k + 1
-            self._t = t
         w_enu = np.empty(3)
-        titan_velocity(w_enu, self._realisation, dt, self._noise, k, self.mean_speed, r_enu[2])
+        outcome = titan_advance(w_enu, self._realisation, self._noise, self._clock, self.mean_speed, t, r_enu[2])
+        if outcome == TITAN_NOISE_USED_UP:
+            self.draw_noise()
+            outcome = titan_advance(w_enu, self._realisation, self._noise, self._clock, self.mean_speed, t, r_enu[2])
+        if outcome == TITAN_EARLY:
+            raise ValueError(
+                f"TitanWind.velocity called with t = {t} before the previous call's t = {float(self._clock[0])}"
+            )
         return w_enu
+
+    def compiled_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The realisation's live arrays ``(realisation, noise, clock)`` as :func:`titan_advance` takes them:
+        a compiled caller samples the wind with ``titan_advance(w_enu, *compiled_state(), mean_speed, t,
+        altitude)`` exactly as :meth:`velocity` does, calling :meth:`draw_noise` and again when it reports
+        ``TITAN_NOISE_USED_UP``. The arrays stay the same objects until the next ``reset``."""
+        return self._realisation, self._noise, self._clock
+
+    def draw_noise(self) -> None:
+        """Draw the next block of white noise from the realisation's generator (in place, from row 0)."""
+        self._rng.standard_normal(out=self._noise)
+        self._clock[1] = 0
 
     def mean_velocity(self, r_enu: np.ndarray) -> np.ndarray:
         """The mean (gust-free) wind (3,) [m/s], ENU, at r_enu."""
@@ -278,9 +308,9 @@ class TitanWind(WindModel):
             self._sin,
             self._cos,
             self._realisation[0:3].copy(),
-            self._t,
+            float(self._clock[0]),
             self._realisation[3:6].copy(),
-            self._noise[self._k :].copy(),
+            self._noise[int(self._clock[1]) :].copy(),
             self._rng,
         )
 
