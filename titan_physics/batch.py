@@ -1,5 +1,6 @@
-"""The environment's compiled control step (``control_step``) and the batch kernels of the native
-vector environment (``titan_env.vector``).
+"""The environment's compiled control step (``control_step``), the single env's whole step around it
+(``env_step``, and ``env_step_titan`` with the next Titan wind sample) and the batch kernels of the
+native vector environment (``titan_env.vector``).
 
 ``advance`` moves the listed rows of a batch of independent environments by one control step each,
 calling the single environment's compiled :func:`~titan_physics.dynamics.control_step` for every
@@ -88,8 +89,8 @@ BAD_ACTION = -1
 
 
 def env_step_constants(p: np.ndarray, dt: float, substeps: int, BOUNDS: np.ndarray, TOL: float) -> np.ndarray:
-    """The constants of an episode's ``env_step`` calls packed in one float64 array (one argument where five
-    would cost a fifth of the step's Python side): (dt, substeps, TOL, BOUNDS (2, 15) row by row, p)."""
+    """The constants of an episode's ``env_step`` calls packed in one float64 array, one argument for five
+    (numba's dispatch costs per argument): (dt, substeps, TOL, BOUNDS (2, 15) row by row, p)."""
     return np.concatenate(((dt, substeps, TOL), np.ravel(BOUNDS), p)).astype(np.float64)
 
 
@@ -105,7 +106,7 @@ def env_step(x, a, w_enu, constants, obs, r_enu, v_enu):
     and ``v_enu`` (3,). Returns (elapsed [s], touched_down, status, effort): status is ``OK``,
     ``BAD_ACTION`` (nothing stepped) or the divergence's index of ``PROBLEMS`` (x unchanged);
     ZeroDivisionError propagates out of ``control_step`` (x unchanged). Outputs are the caller's arrays:
-    numba's boxing of a returned array costs more than the step's Python side otherwise.
+    numba's boxing of a returned array costs several times passing one in.
     """
     u = np.empty(2)
     u[0], u[1] = a[0], a[1]

@@ -273,7 +273,7 @@ class TitanWind(WindModel):
         w_enu = np.empty(3)
         outcome = titan_advance(w_enu, self._realisation, self._noise, self._clock, self.mean_speed, t, r_enu[2])
         if outcome == TITAN_NOISE_USED_UP:
-            self.draw_noise()
+            self._draw_noise()
             outcome = titan_advance(w_enu, self._realisation, self._noise, self._clock, self.mean_speed, t, r_enu[2])
         if outcome == TITAN_EARLY:
             raise ValueError(
@@ -284,11 +284,12 @@ class TitanWind(WindModel):
     def compiled_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The realisation's live arrays ``(realisation, noise, clock)`` as :func:`titan_advance` takes them:
         a compiled caller samples the wind with ``titan_advance(w_enu, *compiled_state(), mean_speed, t,
-        altitude)`` exactly as :meth:`velocity` does, calling :meth:`draw_noise` and again when it reports
-        ``TITAN_NOISE_USED_UP``. The arrays stay the same objects until the next ``reset``."""
+        altitude)`` exactly as :meth:`velocity` does, and calls :meth:`velocity` instead when it reports
+        another outcome than ``TITAN_DONE`` (nothing changed then). The arrays stay the same objects until
+        the next ``reset``."""
         return self._realisation, self._noise, self._clock
 
-    def draw_noise(self) -> None:
+    def _draw_noise(self) -> None:
         """Draw the next block of white noise from the realisation's generator (in place, from row 0)."""
         self._rng.standard_normal(out=self._noise)
         self._clock[1] = 0
