@@ -104,6 +104,17 @@ def test_a_non_finite_action_raises_and_steps_nothing(dtype, bad):
             np.testing.assert_array_equal(got, want)
 
 
+def test_a_titan_wind_read_ahead_of_the_env_raises_as_its_velocity_does():
+    """The step's compiled Titan wind sample refuses a time before the model's last call, as
+    ``TitanWind.velocity`` does (a user read the hidden wind ahead of the flight)."""
+    env = gym.make("TitanParafoil-v0")
+    env.reset(seed=0)
+    env.step(np.zeros(2, np.float32))
+    env.unwrapped.wind_model.velocity(50.0, np.zeros(3))
+    with pytest.raises(ValueError, match=r"TitanWind.velocity called with t = 0.2 before the previous call's t = 50.0"):
+        env.step(np.zeros(2, np.float32))
+
+
 if __name__ == "__main__":
     if sys.argv[1:] != ["--write"]:
         sys.exit("usage: python -m tests.test_env_steps --write   (remakes tests/data/env_steps.npz)")

@@ -110,7 +110,7 @@ def test_zero_division_in_the_kernel_is_a_numerical_error(monkeypatch):
 
     env = gym.make(ENV_ID, wind="none")
     env.reset(seed=0)
-    monkeypatch.setattr(titan_env.env, "control_step", zero_airspeed)
+    monkeypatch.setattr(titan_env.env, "env_step", zero_airspeed)
     with pytest.raises(NumericalError, match="zero airspeed"):
         env.step(np.zeros(2))
 

@@ -66,12 +66,30 @@ def core_kernels() -> list[tuple[Callable, tuple]]:
         (d.wind_sensitivity, (x, u, w, p, 0.1, 4)),
         (d.simulate, (x, u, w, p, 0.5, 4, 2)),
         (batch.inside_bounds, (np.zeros(15, dtype=np.float32), np.zeros((2, 15)))),
+        *_env_step_kernels(x, w, p),
         (wind_models.log_profile, (100.0, 200.0, 0.01, 400.0)),
         (
             wind_models.titan_sample,
             (np.zeros(3), 0.1, 5.0, np.ones(3), np.zeros((2, 3)), 0, 1.0, 0.0, 1.0) + (1.0,) * 4,
         ),
     ]
+
+
+def _env_step_kernels(x: np.ndarray, w: np.ndarray, p: np.ndarray) -> list[tuple[Callable, tuple]]:
+    """The single env's step kernels with its argument types: float32 (the action space's) and float64
+    actions, a TitanWind's compiled state; each call on copies (the kernels write their arguments)."""
+    bounds = np.stack([np.full(d.N_STATE, -1e5), np.full(d.N_STATE, 1e5)])
+    constants = batch.env_step_constants(p, 0.1, 4, bounds, 1e-6)
+    titan = wind_models.TitanWind()
+    out = []
+    for dtype in (np.float32, np.float64):
+        a = np.zeros(d.N_CONTROL, dtype=dtype)
+        outputs = (np.empty(d.N_STATE, dtype=np.float32), np.empty(3), np.empty(3))
+        out.append((batch.env_step, (x.copy(), a, w, constants) + outputs))
+        state = tuple(s.copy() for s in titan.compiled_state())
+        out.append((batch.env_step_titan, (x.copy(), a, w, constants) + outputs + (0.0, np.empty(3)) + state + (0.5,)))
+    out.append((wind_models.titan_advance, (np.empty(3), *(s.copy() for s in titan.compiled_state()), 0.5, 0.1, 10.0)))
+    return out
 
 
 def _cache_is_cold(dispatchers: Sequence) -> bool:
