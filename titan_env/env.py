@@ -315,7 +315,7 @@ class TitanParafoilEnv(gym.Env):
             self._plant = truths.TruthPlant(truths.draw(self.truth, truth_rng), self.true_model)
             x = self._plant.start(x)
             self._channel = ObservationChannel(self._plant.truth.sensors, self._dt, truth_rng)
-        # a TitanWind's arrays, for env_step_titan to sample it in the step's compiled call
+        # a TitanWind's realisation, for env_step_titan to sample it in the step's compiled call
         self._titan_wind = self._wind.compiled_state() if type(self._wind) is TitanWind else None
         self._step_constants = env_step_constants(self._p, self._dt, self._nsub, self._bounds, TOUCHDOWN_TOLERANCE)
         # whether a step's observation gets more than the compiled core's entries
@@ -358,7 +358,7 @@ class TitanParafoilEnv(gym.Env):
                     w_next = empty(3)
                     elapsed, touched, status, effort, wind = env_step_titan(
                         x_new, a, self._cur_wind, self._step_constants, obs, r_enu, v_enu, self._t, w_next,
-                        *self._titan_wind, self._wind.mean_speed,
+                        self._titan_wind,
                     )  # fmt: skip
             except ZeroDivisionError:
                 status, elapsed = ZERO_DIVISION, 0.0

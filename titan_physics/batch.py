@@ -128,16 +128,16 @@ def env_step(x, a, w_enu, constants, obs, r_enu, v_enu):
 
 
 @nb.njit(cache=True)
-def env_step_titan(x, a, w_enu, constants, obs, r_enu, v_enu, t, w_next, realisation, noise, clock, mean):
+def env_step_titan(x, a, w_enu, constants, obs, r_enu, v_enu, t, w_next, realisation):
     """``env_step``, then the next step's Titan wind sampled as ``TitanWind.velocity(t + elapsed, r_enu)``
-    samples it (``titan_physics.wind.titan_advance`` on the model's ``compiled_state()`` and ``mean_speed``)
-    into ``w_next`` (3,) [m/s] ENU, unless the step touched down or was refused. t: the time [s] before the
-    step. Returns ``env_step``'s tuple and the wind's outcome: ``TITAN_DONE``, another outcome of
-    ``titan_advance`` (nothing changed: the caller samples through ``velocity``) or -1 (not sampled)."""
+    samples it (``titan_physics.wind.titan_advance`` on the model's ``compiled_state()``) into ``w_next``
+    (3,) [m/s] ENU, unless the step touched down or was refused. t: the time [s] before the step. Returns
+    ``env_step``'s tuple and the wind's outcome: ``TITAN_DONE``, another outcome of ``titan_advance``
+    (nothing changed: the caller samples through ``velocity``) or -1 (not sampled)."""
     elapsed, touched, status, effort = env_step(x, a, w_enu, constants, obs, r_enu, v_enu)
     wind = -1
     if status == OK and not touched:
-        wind = titan_advance(w_next, realisation, noise, clock, mean, t + elapsed, r_enu[2])
+        wind = titan_advance(w_next, realisation, t + elapsed, r_enu[2])
     return elapsed, touched, status, effort, wind
 
 

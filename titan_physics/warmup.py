@@ -77,7 +77,7 @@ def core_kernels() -> list[tuple[Callable, tuple]]:
 
 def _env_step_kernels(x: np.ndarray, w: np.ndarray, p: np.ndarray) -> list[tuple[Callable, tuple]]:
     """The single env's step kernels with its argument types: float32 (the action space's) and float64
-    actions, a TitanWind's compiled state; each call on copies (the kernels write their arguments)."""
+    actions, a TitanWind's realisation; each call on copies (the kernels write their arguments)."""
     bounds = np.stack([np.full(d.N_STATE, -1e5), np.full(d.N_STATE, 1e5)])
     constants = batch.env_step_constants(p, 0.1, 4, bounds, 1e-6)
     titan = wind_models.TitanWind()
@@ -86,9 +86,9 @@ def _env_step_kernels(x: np.ndarray, w: np.ndarray, p: np.ndarray) -> list[tuple
         a = np.zeros(d.N_CONTROL, dtype=dtype)
         outputs = (np.empty(d.N_STATE, dtype=np.float32), np.empty(3), np.empty(3))
         out.append((batch.env_step, (x.copy(), a, w, constants) + outputs))
-        state = tuple(s.copy() for s in titan.compiled_state())
-        out.append((batch.env_step_titan, (x.copy(), a, w, constants) + outputs + (0.0, np.empty(3)) + state + (0.5,)))
-    out.append((wind_models.titan_advance, (np.empty(3), *(s.copy() for s in titan.compiled_state()), 0.5, 0.1, 10.0)))
+        realisation = titan.compiled_state().copy()
+        out.append((batch.env_step_titan, (x.copy(), a, w, constants) + outputs + (0.0, np.empty(3), realisation)))
+    out.append((wind_models.titan_advance, (np.empty(3), titan.compiled_state().copy(), 0.1, 10.0)))
     return out
 
 

@@ -122,34 +122,38 @@ def titan_sample(gust, dt, gust_time, std, noise, k, mean, sin, cos, altitude, r
 
 
 #: ``titan_advance``'s outcomes: the wind written and the realisation advanced; nothing done, the noise block
-#: is used up (draw the next one into ``noise`` from row 0 and call again); nothing done, ``t`` is before the
-#: previous call's.
+#: is used up (draw the next one into the realisation from row 0 and call again); nothing done, ``t`` is before
+#: the previous call's.
 TITAN_DONE, TITAN_NOISE_USED_UP, TITAN_EARLY = range(3)
+#: ``titan_advance``'s realisation (1D float64), packed: the previous call's time [s] and the next noise row
+#: (B: none left), gust (3,) [m/s], std (3,) [m/s], gust_time [s], sin and cos of the direction,
+#: reference_height, roughness, depth [m], mean speed at the reference height [m/s], then the noise block
+#: (B, 3) row by row.
+_T, _K, _GUST, _STD, _GUST_TIME, _SIN, _COS, _HEIGHT, _ROUGHNESS, _DEPTH, _MEAN, _NOISE = (
+    0, 1, slice(2, 5), slice(5, 8), 8, 9, 10, 11, 12, 13, 14, 15
+)  # fmt: skip
 
 
 @nb.njit(cache=True)
-def titan_advance(w_enu, realisation, noise, clock, mean, t, altitude) -> int:
+def titan_advance(w_enu, realisation, t, altitude) -> int:
     """One :class:`TitanWind` sample at time ``t`` [s] and ``altitude`` [m] into ``w_enu`` (3,) [m/s], ENU,
-    the realisation advanced in place as :meth:`TitanWind.velocity` advances it (``titan_sample``'s
-    arithmetic); returns ``TITAN_DONE``, or ``TITAN_NOISE_USED_UP`` / ``TITAN_EARLY`` with nothing changed.
-
-    realisation: (12,) gust (3,) [m/s] (advanced in place), std (3,) [m/s], gust_time [s], sin and cos of
-    the direction, reference_height, roughness, depth [m]; noise: (B, 3) the block of white noise drawn;
-    clock: (2,) the time of the previous call [s] and the next noise row (B: none left), updated in place;
-    mean: the mean wind speed at the reference height [m/s].
-    """
-    dt = t - clock[0]
+    the ``realisation`` (packed as ``_T`` ... ``_NOISE`` say) advanced in place as
+    :meth:`TitanWind.velocity` advances it (``titan_sample``'s arithmetic); returns ``TITAN_DONE``, or
+    ``TITAN_NOISE_USED_UP`` / ``TITAN_EARLY`` with nothing changed."""
+    r = realisation
+    dt = t - r[_T]
     if dt < 0:
         return TITAN_EARLY
-    k = int(clock[1])
+    k = int(r[_K])
+    noise = r[_NOISE:].reshape((-1, 3))
     if dt > 0:
         if k >= noise.shape[0]:
             return TITAN_NOISE_USED_UP
-        clock[0], clock[1] = t, k + 1
-    r = realisation
-    w_enu[0], w_enu[1], w_enu[2] = titan_sample(
-        r[0:3], dt, r[6], r[3:6], noise, k, mean, r[7], r[8], altitude, r[9], r[10], r[11]
-    )
+        r[_T], r[_K] = t, k + 1
+    w_enu[0], w_enu[1], w_enu[2] = titan_sample(  # r[2:5], r[5:8]: _GUST, _STD (numba takes no slice constants)
+        r[2:5], dt, r[_GUST_TIME], r[5:8], noise, k, r[_MEAN], r[_SIN], r[_COS], altitude,
+        r[_HEIGHT], r[_ROUGHNESS], r[_DEPTH],
+    )  # fmt: skip
     return TITAN_DONE
 
 
@@ -256,43 +260,49 @@ class TitanWind(WindModel):
     def reset(self, rng: np.random.Generator) -> None:
         self._rng = rng
         p = self.params
-        self.mean_speed = float(rng.uniform(0.0, p.max_mean_speed))
+        mean_speed = float(rng.uniform(0.0, p.max_mean_speed))
         self.direction = float(rng.uniform(0.0, 2 * math.pi))
         self._sin, self._cos = math.sin(self.direction), math.cos(self.direction)
         std = np.array((p.gust_std, p.gust_std, p.gust_std_vertical))
         gust = std * rng.standard_normal(3)
-        # the arrays titan_advance works on, in place: gust, std and the constants; the noise block
-        # (none drawn yet); the previous call's time and the next noise row
+        constants = (p.gust_time, self._sin, self._cos, p.reference_height, p.roughness, p.depth, mean_speed)
+        # what titan_advance works on, in place; no noise drawn yet (the next row is past the block)
         self._realisation = np.concatenate(
-            (gust, std, (p.gust_time, self._sin, self._cos, p.reference_height, p.roughness, p.depth))
+            ((0.0, self.NOISE_BLOCK), gust, std, constants, np.empty(3 * self.NOISE_BLOCK))
         )
-        self._noise = np.empty((self.NOISE_BLOCK, 3))
-        self._clock = np.array((0.0, self.NOISE_BLOCK))
+
+    @property
+    def mean_speed(self) -> float:
+        """The realisation's mean wind speed at the reference height [m/s]."""
+        return float(self._realisation[_MEAN])
+
+    @mean_speed.setter
+    def mean_speed(self, value: float) -> None:
+        self._realisation[_MEAN] = value
 
     def velocity(self, t: float, r_enu: np.ndarray) -> np.ndarray:
         w_enu = np.empty(3)
-        outcome = titan_advance(w_enu, self._realisation, self._noise, self._clock, self.mean_speed, t, r_enu[2])
+        outcome = titan_advance(w_enu, self._realisation, t, r_enu[2])
         if outcome == TITAN_NOISE_USED_UP:
-            self._draw_noise()
-            outcome = titan_advance(w_enu, self._realisation, self._noise, self._clock, self.mean_speed, t, r_enu[2])
+            self._rng.standard_normal(out=self._noise())
+            self._realisation[_K] = 0
+            outcome = titan_advance(w_enu, self._realisation, t, r_enu[2])
         if outcome == TITAN_EARLY:
             raise ValueError(
-                f"TitanWind.velocity called with t = {t} before the previous call's t = {float(self._clock[0])}"
+                f"TitanWind.velocity called with t = {t} before the previous call's t = {float(self._realisation[_T])}"
             )
         return w_enu
 
-    def compiled_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The realisation's live arrays ``(realisation, noise, clock)`` as :func:`titan_advance` takes them:
-        a compiled caller samples the wind with ``titan_advance(w_enu, *compiled_state(), mean_speed, t,
-        altitude)`` exactly as :meth:`velocity` does, and calls :meth:`velocity` instead when it reports
-        another outcome than ``TITAN_DONE`` (nothing changed then). The arrays stay the same objects until
-        the next ``reset``."""
-        return self._realisation, self._noise, self._clock
+    def compiled_state(self) -> np.ndarray:
+        """The realisation's live array as :func:`titan_advance` takes it: a compiled caller samples the wind
+        with ``titan_advance(w_enu, compiled_state(), t, altitude)`` exactly as :meth:`velocity` does, and
+        calls :meth:`velocity` instead when it reports another outcome than ``TITAN_DONE`` (nothing changed
+        then). The array stays the same object until the next ``reset``."""
+        return self._realisation
 
-    def _draw_noise(self) -> None:
-        """Draw the next block of white noise from the realisation's generator (in place, from row 0)."""
-        self._rng.standard_normal(out=self._noise)
-        self._clock[1] = 0
+    def _noise(self) -> np.ndarray:
+        """The block of white noise (B, 3), a view into the realisation."""
+        return self._realisation[_NOISE:].reshape(-1, 3)
 
     def mean_velocity(self, r_enu: np.ndarray) -> np.ndarray:
         """The mean (gust-free) wind (3,) [m/s], ENU, at r_enu."""
@@ -308,10 +318,10 @@ class TitanWind(WindModel):
             self.direction,
             self._sin,
             self._cos,
-            self._realisation[0:3].copy(),
-            float(self._clock[0]),
-            self._realisation[3:6].copy(),
-            self._noise[int(self._clock[1]) :].copy(),
+            self._realisation[_GUST].copy(),
+            float(self._realisation[_T]),
+            self._realisation[_STD].copy(),
+            self._noise()[int(self._realisation[_K]) :].copy(),
             self._rng,
         )
 
