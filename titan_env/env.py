@@ -271,7 +271,7 @@ class TitanParafoilEnv(gym.Env):
         self._nsub = cfg.integrator.substeps
         self._wind: WindModel = make_wind(cfg.wind) if isinstance(cfg.wind, str) else cfg.wind
         self._w = cfg.reward
-        self._effort_weight = cfg.reward.control_effort
+        self._effort_weight = float(cfg.reward.control_effort)  # a Python float: the reward's type
         self._time_limit = cfg.max_time - 1e-9  # [s], the truncation time, floating-point slack allowed
         self.true_model = model  # the model the simulator flies; reset() replaces it when dispersed
         self._spreads, self._dispersion = disp.resolve(cfg.dispersions), disp.nominal_multipliers()
@@ -385,7 +385,7 @@ class TitanParafoilEnv(gym.Env):
         if touched:
             miss = math.hypot(r_enu[0], r_enu[1])
             speed = math.sqrt(x_new[3] ** 2 + x_new[4] ** 2 + x_new[5] ** 2)
-            reward -= self._w.miss * miss + self._w.touchdown_speed * speed
+            reward = float(reward - (self._w.miss * miss + self._w.touchdown_speed * speed))
             info.update(touchdown_info(x_new, miss, speed, self._effort, self._cur_wind))
         if self._obs_extras:
             if self._episode.wind_estimate_noise is not None:
@@ -400,7 +400,7 @@ class TitanParafoilEnv(gym.Env):
             self._history.append((self._t, x_new.copy()))
             if self.render_mode == "human":
                 self.render()
-        return obs, float(reward), touched, truncated, info
+        return obs, reward, touched, truncated, info
 
     def _refuse(self, action, status: int, elapsed: float, r_enu: np.ndarray):
         """Raise for a design-model step that ``env_step`` refused with ``status``: ValueError for a NaN or
