@@ -1,5 +1,6 @@
-"""The environment's compiled control step (``control_step``) and the batch kernels of the native
-vector environment (``titan_env.vector``).
+"""The environment's compiled control step (``control_step``), the single env's whole step around it
+(``env_step``, and ``env_step_titan`` with the next Titan wind sample) and the batch kernels of the
+native vector environment (``titan_env.vector``).
 
 ``advance`` moves the listed rows of a batch of independent environments by one control step each,
 calling the single environment's compiled :func:`~titan_physics.dynamics.control_step` for every
@@ -45,7 +46,7 @@ import numpy as np
 
 from .dynamics import integrate
 from .frames import altitude, swap_enu_ned
-from .wind import advance_gust, log_profile
+from .wind import advance_gust, log_profile, titan_advance
 
 
 @nb.njit(cache=True)
@@ -82,6 +83,62 @@ PROBLEMS = (
     "a false ground crossing",
     "a state outside the observation bounds",
 )
+
+#: ``env_step``'s status for an action with a NaN or inf entry (nothing is stepped).
+BAD_ACTION = -1
+
+
+def env_step_constants(p: np.ndarray, dt: float, substeps: int, BOUNDS: np.ndarray, TOL: float) -> np.ndarray:
+    """The constants of an episode's ``env_step`` calls packed in one float64 array, one argument for five
+    (numba's dispatch costs per argument): (dt, substeps, TOL, BOUNDS (2, 15) row by row, p)."""
+    return np.concatenate(((dt, substeps, TOL), np.ravel(BOUNDS), p)).astype(np.float64)
+
+
+@nb.njit(cache=True)
+def env_step(x, a, w_enu, constants, obs, r_enu, v_enu):
+    """The single env's step in one compiled call: the action's check, ``control_step``, the divergence
+    checks of a batch row (``_divergence``) and the info's ENU position and velocity.
+
+    a: (2,) float32 or float64 actions (the action space's dtype passes without a conversion); constants:
+    ``env_step_constants(p, dt, substeps, BOUNDS, TOL)``. Writes, in place: the new state into ``x`` (15,)
+    when the step is valid (status ``OK``), the observation's first 15 entries into ``obs`` (float32), and
+    the new state's ENU position [m] (altitude 0 at a valid touchdown) and velocity [m/s] into ``r_enu``
+    and ``v_enu`` (3,). Returns (elapsed [s], touched_down, status, effort): status is ``OK``,
+    ``BAD_ACTION`` (nothing stepped) or the divergence's index of ``PROBLEMS`` (x unchanged);
+    ZeroDivisionError propagates out of ``control_step`` (x unchanged). Outputs are the caller's arrays:
+    numba's boxing of a returned array costs several times passing one in.
+    """
+    u = np.empty(2)
+    u[0], u[1] = a[0], a[1]
+    if not (np.isfinite(u[0]) and np.isfinite(u[1])):
+        return 0.0, False, BAD_ACTION, 0.0
+    dt, substeps, TOL = constants[0], int(constants[1]), constants[2]
+    n = x.shape[0]
+    BOUNDS = constants[3 : 3 + 2 * n].reshape((2, n))
+    p = constants[3 + 2 * n :]
+    xn, elapsed, touched, finite, effort = control_step(x, u, w_enu, p, dt, substeps, obs)
+    status = _divergence(0, xn, touched, finite, obs.reshape((1, obs.shape[0])), BOUNDS, TOL)
+    r_enu[0], r_enu[1], r_enu[2] = swap_enu_ned(xn[0], xn[1], xn[2])
+    v_enu[0], v_enu[1], v_enu[2] = swap_enu_ned(xn[3], xn[4], xn[5])
+    if status == OK:
+        x[:] = xn
+        if touched:
+            r_enu[2] = 0.0
+    return elapsed, touched, status, effort
+
+
+@nb.njit(cache=True)
+def env_step_titan(x, a, w_enu, constants, obs, r_enu, v_enu, t, w_next, realisation):
+    """``env_step``, then the next step's Titan wind sampled as ``TitanWind.velocity(t + elapsed, r_enu)``
+    samples it (``titan_physics.wind.titan_advance`` on the model's ``compiled_state()``) into ``w_next``
+    (3,) [m/s] ENU, unless the step touched down or was refused. t: the time [s] before the step. Returns
+    ``env_step``'s tuple and the wind's outcome: ``TITAN_DONE``, another outcome of ``titan_advance``
+    (nothing changed: the caller samples through ``velocity``) or -1 (not sampled)."""
+    elapsed, touched, status, effort = env_step(x, a, w_enu, constants, obs, r_enu, v_enu)
+    wind = -1
+    if status == OK and not touched:
+        wind = titan_advance(w_next, realisation, t + elapsed, r_enu[2])
+    return elapsed, touched, status, effort, wind
 
 
 @nb.njit(cache=True, inline="always")

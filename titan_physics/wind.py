@@ -61,8 +61,11 @@ def wind_sample(model, t: float, r_enu: np.ndarray) -> np.ndarray:
 
     A user model returning anything but a finite real 3-vector raises ValueError naming the model, the
     time and the value (not a numba error later). The common case (a float64 (3,) array) costs a few
-    hundred nanoseconds.
+    hundred nanoseconds. The models of ``WIND_MODELS`` themselves (exactly those types, validated when
+    built) return float64 (3,) arrays of finite values and pass unchecked.
     """
+    if type(model) in _OWN_MODELS:
+        return model.velocity(t, r_enu)
     w = model.velocity(t, r_enu)
     if type(w) is np.ndarray and w.dtype == np.float64 and w.shape == (3,):
         e, n, u = w.tolist()
@@ -116,6 +119,42 @@ def titan_sample(gust, dt, gust_time, std, noise, k, mean, sin, cos, altitude, r
         advance_gust(gust, dt, gust_time, std, noise[k])
     m = mean * log_profile(altitude, reference_height, roughness, depth)
     return m * sin + gust[0], m * cos + gust[1], gust[2]
+
+
+#: ``titan_advance``'s outcomes: the wind written and the realisation advanced; nothing done, the noise block
+#: is used up (draw the next one into the realisation from row 0 and call again); nothing done, ``t`` is before
+#: the previous call's.
+TITAN_DONE, TITAN_NOISE_USED_UP, TITAN_EARLY = range(3)
+#: ``titan_advance``'s realisation (1D float64), packed: the previous call's time [s] and the next noise row
+#: (B: none left), gust (3,) [m/s], std (3,) [m/s], gust_time [s], sin and cos of the direction,
+#: reference_height, roughness, depth [m], mean speed at the reference height [m/s], then the noise block
+#: (B, 3) row by row.
+_T, _K, _GUST, _STD, _GUST_TIME, _SIN, _COS, _HEIGHT, _ROUGHNESS, _DEPTH, _MEAN, _NOISE = (
+    0, 1, slice(2, 5), slice(5, 8), 8, 9, 10, 11, 12, 13, 14, 15
+)  # fmt: skip
+
+
+@nb.njit(cache=True)
+def titan_advance(w_enu, realisation, t, altitude) -> int:
+    """One :class:`TitanWind` sample at time ``t`` [s] and ``altitude`` [m] into ``w_enu`` (3,) [m/s], ENU,
+    the ``realisation`` (packed as ``_T`` ... ``_NOISE`` say) advanced in place as
+    :meth:`TitanWind.velocity` advances it (``titan_sample``'s arithmetic); returns ``TITAN_DONE``, or
+    ``TITAN_NOISE_USED_UP`` / ``TITAN_EARLY`` with nothing changed."""
+    r = realisation
+    dt = t - r[_T]
+    if dt < 0:
+        return TITAN_EARLY
+    k = int(r[_K])
+    noise = r[_NOISE:].reshape((-1, 3))
+    if dt > 0:
+        if k >= noise.shape[0]:
+            return TITAN_NOISE_USED_UP
+        r[_T], r[_K] = t, k + 1
+    w_enu[0], w_enu[1], w_enu[2] = titan_sample(  # r[2:5], r[5:8]: _GUST, _STD (numba takes no slice constants)
+        r[2:5], dt, r[_GUST_TIME], r[5:8], noise, k, r[_MEAN], r[_SIN], r[_COS], altitude,
+        r[_HEIGHT], r[_ROUGHNESS], r[_DEPTH],
+    )  # fmt: skip
+    return TITAN_DONE
 
 
 @dataclass(frozen=True)
@@ -205,6 +244,7 @@ class TitanWind(WindModel):
     over the time elapsed since the previous call, so it is independent of the control step
     (given the same call times). Calls must come with non-decreasing ``t``. The white noise is drawn
     from the realisation's generator in blocks of ``NOISE_BLOCK`` rows (same stream, fewer calls).
+    ``reset`` reads ``params`` and draws the realisation (``mean_speed``, ``direction``, the first gust).
     """
 
     params: TitanWindParams = field(default_factory=TitanWindParams)
@@ -220,33 +260,49 @@ class TitanWind(WindModel):
     def reset(self, rng: np.random.Generator) -> None:
         self._rng = rng
         p = self.params
-        self.mean_speed = float(rng.uniform(0.0, p.max_mean_speed))
+        mean_speed = float(rng.uniform(0.0, p.max_mean_speed))
         self.direction = float(rng.uniform(0.0, 2 * math.pi))
         self._sin, self._cos = math.sin(self.direction), math.cos(self.direction)
-        self._std = np.array((p.gust_std, p.gust_std, p.gust_std_vertical))
-        self._gust = self._std * rng.standard_normal(3)
-        self._t = 0.0
-        self._noise = np.empty((0, 3))
-        self._k = 0
+        std = np.array((p.gust_std, p.gust_std, p.gust_std_vertical))
+        gust = std * rng.standard_normal(3)
+        constants = (p.gust_time, self._sin, self._cos, p.reference_height, p.roughness, p.depth, mean_speed)
+        # what titan_advance works on, in place; no noise drawn yet (the next row is past the block)
+        self._realisation = np.concatenate(
+            ((0.0, self.NOISE_BLOCK), gust, std, constants, np.empty(3 * self.NOISE_BLOCK))
+        )
+
+    @property
+    def mean_speed(self) -> float:
+        """The realisation's mean wind speed at the reference height [m/s]."""
+        return float(self._realisation[_MEAN])
+
+    @mean_speed.setter
+    def mean_speed(self, value: float) -> None:
+        self._realisation[_MEAN] = value
 
     def velocity(self, t: float, r_enu: np.ndarray) -> np.ndarray:
-        p = self.params
-        dt = t - self._t
-        if dt < 0:
-            raise ValueError(f"TitanWind.velocity called with t = {t} before the previous call's t = {self._t}")
-        k = self._k
-        if dt > 0:
-            if k == len(self._noise):
-                self._noise = self._rng.standard_normal((self.NOISE_BLOCK, 3))
-                k = 0
-            self._k = k + 1
-            self._t = t
-        g, noise = self._gust, self._noise
-        h, z0, depth = p.reference_height, p.roughness, p.depth
-        m = self.mean_speed
-        return np.array(
-            titan_sample(g, dt, p.gust_time, self._std, noise, k, m, self._sin, self._cos, r_enu[2], h, z0, depth)
-        )
+        w_enu = np.empty(3)
+        outcome = titan_advance(w_enu, self._realisation, t, r_enu[2])
+        if outcome == TITAN_NOISE_USED_UP:
+            self._rng.standard_normal(out=self._noise())
+            self._realisation[_K] = 0
+            outcome = titan_advance(w_enu, self._realisation, t, r_enu[2])
+        if outcome == TITAN_EARLY:
+            raise ValueError(
+                f"TitanWind.velocity called with t = {t} before the previous call's t = {float(self._realisation[_T])}"
+            )
+        return w_enu
+
+    def compiled_state(self) -> np.ndarray:
+        """The realisation's live array as :func:`titan_advance` takes it: a compiled caller samples the wind
+        with ``titan_advance(w_enu, compiled_state(), t, altitude)`` exactly as :meth:`velocity` does, and
+        calls :meth:`velocity` instead when it reports another outcome than ``TITAN_DONE`` (nothing changed
+        then). The array stays the same object until the next ``reset``."""
+        return self._realisation
+
+    def _noise(self) -> np.ndarray:
+        """The block of white noise (B, 3), a view into the realisation."""
+        return self._realisation[_NOISE:].reshape(-1, 3)
 
     def mean_velocity(self, r_enu: np.ndarray) -> np.ndarray:
         """The mean (gust-free) wind (3,) [m/s], ENU, at r_enu."""
@@ -262,15 +318,16 @@ class TitanWind(WindModel):
             self.direction,
             self._sin,
             self._cos,
-            self._gust.copy(),
-            self._t,
-            self._std.copy(),
-            self._noise[self._k :].copy(),
+            self._realisation[_GUST].copy(),
+            float(self._realisation[_T]),
+            self._realisation[_STD].copy(),
+            self._noise()[int(self._realisation[_K]) :].copy(),
             self._rng,
         )
 
 
 WIND_MODELS = {"none": NoWind, "constant": ConstantWind, "shear": ShearWind, "titan": TitanWind}
+_OWN_MODELS = frozenset(WIND_MODELS.values())  # wind_sample's unchecked types
 
 
 def make_wind(spec) -> WindModel:
