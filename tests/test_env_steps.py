@@ -1,9 +1,13 @@
-"""The single env's steps pinned bit for bit: observations, rewards, flags and infos of seeded rollouts
-in several configurations against a recorded file (``tests/data/env_steps.npz``).
+"""The single env's steps pinned: observations, rewards, flags and infos of seeded rollouts in several
+configurations against a recorded file (``tests/data/env_steps.npz``).
 
-The record holds the numbers of this machine's build (numpy, numba and the C library's math); a change
-of the step's code must reproduce them exactly. Remake it only on purpose, when the env's behaviour is
-meant to change: ``python -m tests.test_env_steps --write``.
+The flags and the array shapes must match exactly, the numbers within ``RTOL`` / ``ATOL``. On the
+machine that made the record a change of the step's code reproduced it bit for bit; another build
+of numpy, numba or the C library's math may round an exp or a sine differently by an ulp (1e-16
+relative), and the flight's state carries such an offset along without growing it by more than a
+few orders of magnitude over these at most 300 stable steps, far inside 1e-9. A change of what the
+step computes moves the numbers by far more. Remake the record only on purpose, when the env's
+behaviour is meant to change: ``python -m tests.test_env_steps --write``.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import titan_env  # noqa: F401  (registers the env id)
 from titan_physics.dispersions import Dispersions
 
 RECORD = Path(__file__).resolve().parent / "data" / "env_steps.npz"
+RTOL, ATOL = 1e-9, 1e-9  # see the module docstring
 
 #: name: (gym.make keywords, seed, steps). Episodes reset (without a seed) when they end, so the
 #: rollouts cross touchdowns and resets.
@@ -83,7 +88,10 @@ def test_steps_reproduce_the_record(name):
     for k, v in got.items():
         want = recorded[f"{name}/{k}"]
         assert v.dtype == want.dtype and v.shape == want.shape, (name, k)
-        np.testing.assert_array_equal(v, want, err_msg=f"{name}: {k}")
+        if v.dtype == bool:
+            np.testing.assert_array_equal(v, want, err_msg=f"{name}: {k}")
+        else:
+            np.testing.assert_allclose(v, want, rtol=RTOL, atol=ATOL, equal_nan=True, err_msg=f"{name}: {k}")
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
