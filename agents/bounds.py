@@ -10,7 +10,10 @@ from flying a vehicle it does not know (``evaluate.py --dispersions titan``).
 
 from __future__ import annotations
 
+import numpy as np
+
 from agents.expert import SCvxExpert, simulator_env
+from titan_physics.multibody import MB_Q1, MB_STATE_DIM, MB_W1
 
 
 class _TrueModelView:
@@ -44,3 +47,27 @@ class TrueModelExpert(SCvxExpert):
 
     def _base(self):
         return self._view
+
+
+class CanopyAttitudeExpert(SCvxExpert):
+    """The SCvx expert whose measured attitude and body rates are the canopy's (``MB_Q1``, ``MB_W1``
+    of ``env.unwrapped.truth_state``, the current ones, without the navigation's latency or noise)
+    instead of the payload's: an analysis bound, **not a policy to deploy** (it reads hidden state;
+    ``load_policy("expert-canopy-attitude", env)``). The position, velocity and brakes are the
+    observation's. In a rigid world (no multibody truth) it is the expert. One episode at a time
+    (the single env's truth is read)."""
+
+    def __init__(self, env, *args, **kwargs) -> None:
+        self._sim = simulator_env(env, "CanopyAttitudeExpert", "canopy attitude")
+        super().__init__(env, *args, **kwargs)
+
+    def _measured_state(self, i: int, obs: np.ndarray) -> np.ndarray:
+        x = super()._measured_state(i, obs)
+        truth = self._sim.truth_state
+        if truth.shape[0] != MB_STATE_DIM:
+            return x
+        if i != 0:
+            raise ValueError("CanopyAttitudeExpert flies one episode at a time (the single env's truth); got a batch")
+        x = np.array(x, dtype=float)
+        x[6:10], x[10:13] = truth[MB_Q1], truth[MB_W1]
+        return x

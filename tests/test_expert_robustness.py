@@ -151,3 +151,27 @@ def test_a_stale_plan_is_not_flown_to_the_ground(monkeypatch):
     assert stats["stale_plans_dropped"] == 1
     assert stats["fallback_law_used"] and stats["fallback_law_steps"] > 100
     assert terminated and not truncated and np.isfinite(info["miss_distance"])
+
+
+def test_the_canopy_attitude_bound_reads_the_canopy_in_a_multibody_world_only():
+    """``expert-canopy-attitude`` measures the canopy's quaternion and rates where the truth has a
+    canopy (its other entries are the observation's), and the observation itself on the design model."""
+    from titan_physics.multibody import MB_Q1, MB_W1
+
+    env = gym.make("TitanParafoil-v0", wind="titan", truth="multibody")
+    bound = agents.load_policy("expert-canopy-attitude", env)
+    obs, _ = env.reset(seed=4)
+    for _ in range(15):  # the payload swings away from the canopy within the first second
+        obs, *_ = env.step(np.zeros(2, np.float32))
+    x, truth, nav = bound._measured_state(0, obs), env.unwrapped.truth_state, obs_to_state(obs)
+    np.testing.assert_array_equal(x[6:10], truth[MB_Q1])
+    np.testing.assert_array_equal(x[10:13], truth[MB_W1])
+    np.testing.assert_array_equal(x[np.r_[0:6, 13:15]], nav[np.r_[0:6, 13:15]])
+    assert not np.allclose(nav[6:10], truth[MB_Q1], atol=1e-3)  # the payload's attitude is not the canopy's
+    rigid = gym.make("TitanParafoil-v0", wind="titan")
+    obs, _ = rigid.reset(seed=4)
+    np.testing.assert_array_equal(
+        agents.load_policy("expert-canopy-attitude", rigid)._measured_state(0, obs), obs_to_state(obs)
+    )
+    with pytest.raises(ValueError, match="TitanParafoil env"):
+        agents.load_policy("expert-canopy-attitude", object())

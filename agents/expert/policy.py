@@ -379,11 +379,15 @@ class SCvxExpert:
             x = xn
         return x
 
+    def _measured_state(self, i: int, obs: np.ndarray) -> np.ndarray:
+        """The measured 15-state of row i's observation (the analysis bounds replace parts of it)."""
+        return obs_to_state(obs)
+
     def _act(self, i: int, obs: np.ndarray, new: bool) -> np.ndarray:
         ep = self._episodes[i]
         base = self._base()
         dt, nsub = base.config.integrator.dt, base.config.integrator.substeps
-        x_meas = obs_to_state(obs)
+        x_meas = self._measured_state(i, obs)
         s = self.settings
         if new:
             ep.__init__()
