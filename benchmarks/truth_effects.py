@@ -106,11 +106,11 @@ def main() -> None:
         for done in pool.map(_fly, jobs):
             rows += done
             first = done[0]
-            print(f"  {first['world']:15s} {first['policy']:16s} flown ({time.perf_counter() - t0:.0f} s)", flush=True)
+            print(f"  {first['world']:15s} {first['policy']:22s} flown ({time.perf_counter() - t0:.0f} s)", flush=True)
     miss = {(r["world"], r["policy"], r["cell"]): r["miss"] for r in rows}
     cells = [(t.r0_scale, t.v0_scale, t.seed) for t in tasks]
     print(
-        f"\n{'world':15s} {'policy':16s} {'median':>7s} {'mean':>7s}   {'- homing, paired [95 % CI]':28s} "
+        f"\n{'world':15s} {'policy':22s} {'median':>7s} {'mean':>7s}   {'- homing, paired [95 % CI]':28s} "
         f"{'- exact world, paired':28s} failed plans / fallback law (episodes)"
     )
     for w in worlds:
@@ -122,7 +122,7 @@ def main() -> None:
             events = f"{sum(r['plan_failures'] > 0 for r in sub)} / {sum(r['fallback_law'] for r in sub)}"
             homing = _ci(vs_homing) if p != "homing" else "-"
             exact = _ci(vs_exact) if w != "exact" else "-"
-            print(f"{w:15s} {p:16s} {np.nanmedian(m):7.2f} {np.nanmean(m):7.2f}   {homing:28s} {exact:28s} {events}")
+            print(f"{w:15s} {p:22s} {np.nanmedian(m):7.2f} {np.nanmean(m):7.2f}   {homing:28s} {exact:28s} {events}")
 
 
 if __name__ == "__main__":
