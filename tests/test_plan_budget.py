@@ -76,16 +76,18 @@ def test_a_budget_of_one_iteration_returns_that_iterate_flagged(planner):
     assert plan.budget_spent and not plan.reachable
 
 
-def test_prepare_builds_every_formulation_and_changes_no_plan():
-    """After ``prepare`` no plan call builds a formulation (the far start's out-of-reach chain uses
-    both landings and every trust region), and the plans are those of a planner without it."""
-    prepared, plain = ParafoilPlanner(Model.build()), ParafoilPlanner(Model.build())
+def test_prepare_builds_every_formulation_and_changes_no_plan(planner):
+    """``prepare`` builds the six formulations (three trust-region variants x two landings) that the
+    plan calls use, the out-of-reach chain's included, so no plan call builds one afterwards; the
+    plans are those of a planner without it."""
+    prepared = ParafoilPlanner(Model.build())
     assert prepared.prepare(_state([-7.0, 9.0, -183.0])) == 6
     built = set(prepared.solver.formulations())
     assert {key[-1] for key in built} == {"target", "min_error"}
-    x0 = _state([300.0, 300.0, -183.0])
+    assert {key[2:4] for key in built} == {("penalized", 1e-3), ("penalized", 0.1), ("adaptive", 1e-3)}
+    x0 = _state([-7.0 * 0.8, 9.0 * 0.8, -183.0 * 0.8])
     a = prepared.plan(x0, np.zeros(3), options=PlanOptions(first_replan=3.0))
     assert set(prepared.solver.formulations()) == built
-    b = plain.plan(x0, np.zeros(3), options=PlanOptions(first_replan=3.0))
+    b = planner.plan(x0, np.zeros(3), options=PlanOptions(first_replan=3.0))
     np.testing.assert_array_equal(a.X, b.X)
     np.testing.assert_array_equal(a.U, b.U)
