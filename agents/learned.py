@@ -297,6 +297,13 @@ class LearnedResidualPolicy(LearnedPolicy):
         if callable(reset):
             reset()
 
+    @property
+    def last_episode_stats(self) -> dict | None:
+        """The prior's statistics of the latest episode (an SCvx expert's plan counts and times,
+        which the evaluation records), where it keeps them; None otherwise."""
+        stats = getattr(self.prior, "last_episode_stats", None)
+        return stats if isinstance(stats, dict) else None
+
     def prepare(self) -> None:
         """The prior's ``prepare`` (an SCvx expert builds its formulations), where it has one."""
         prepare = getattr(self.prior, "prepare", None)

@@ -89,6 +89,10 @@ def test_fresh_residual_reproduces_prior_exactly(tmp_path):
         np.testing.assert_array_equal(a, ref.predict(o)[0])
         o, *_ = raw_env.step(a)
     assert policy.prior.starts[0] is True and policy.prior.resets == 1
+    # the prior's episode statistics pass through (the evaluation records an expert prior's plans)
+    assert policy.last_episode_stats is None  # this prior keeps none
+    policy.prior.last_episode_stats = {"plans": 3, "plan_times_s": [0.1]}
+    assert policy.last_episode_stats == {"plans": 3, "plan_times_s": [0.1]}
 
 
 # -- training --------------------------------------------------------------------------------------
