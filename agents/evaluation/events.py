@@ -1,7 +1,7 @@
 """Guidance events per policy, counted from the episodes' ``policy_stats`` (the policy's
 ``last_episode_stats``): how often the target was out of reach, the planner fell back to the
 minimum-landing-error problem, a fallback law flew, or a plan failed. Policies that report none of
-these (homing, the learned agents) get no row."""
+these (homing, PPO from scratch) get no row; the residual reports its SCvx prior's."""
 
 from __future__ import annotations
 

@@ -1,7 +1,8 @@
 """In-flight plan times per policy, from the episodes' ``policy_stats`` (the expert's
 ``plan_times_s``: the wall time of every plan call of an episode, the first plan, re-plans and
 their fallback chains, on the worker that flew it): the report's table of their distribution and
-its CDF figure. Policies that plan nothing (homing, the learned agents) get no row."""
+its CDF figure. Policies that plan nothing (homing, PPO from scratch) get no row; the residual reports
+its SCvx prior's plans."""
 
 from __future__ import annotations
 
