@@ -489,6 +489,13 @@ class TitanParafoilEnv(gym.Env):
         return self._x.copy()
 
     @property
+    def navigation_spec(self) -> truths.NavigationSpec:
+        """The navigation's design data of the current episode's truth model
+        (``titan_physics.truth.NavigationSpec``: the sensors' mounting and the nominal latency), what
+        a flight computer knows by design; never the episode's draw."""
+        return self.truth.navigation
+
+    @property
     def truth_state(self) -> np.ndarray:
         """The truth model's full state, a copy: (22,) multibody (``titan_physics.multibody``) or (15,)."""
         return (self._plant.x if self._plant is not None else self._x).copy()

@@ -32,6 +32,24 @@ from .multibody import MultibodyModel, MultibodyParams, truth_control_step
 from .validation import check_range
 
 BODIES = ("rigid", "multibody")
+MOUNTINGS = ("body", "payload")
+
+
+@dataclass(frozen=True)
+class NavigationSpec:
+    """What a vehicle's flight software knows of its navigation by design (its datasheet), never
+    an episode's draw: ``mounting``, the body the navigation's sensors are mounted on ("body": the
+    vehicle is one rigid body, as the design model is; "payload": the payload hanging from the canopy
+    on its rigging, which swings and twists against it), and ``latency``, the nominal age of an
+    observation [s] (the centre of the truth's latency spread, or its fixed latency)."""
+
+    mounting: str = "body"
+    latency: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.mounting not in MOUNTINGS:
+            raise ValueError(f"NavigationSpec.mounting = {self.mounting!r}; allowed: {MOUNTINGS}")
+        check_range(self, "latency", 0.0, 5.0)
 
 
 @dataclass(frozen=True)
@@ -172,6 +190,14 @@ class TruthModel:
                 raise ValueError(f"TruthModel.{name} = {getattr(self, name)!r}; allowed: a {cls.__name__}")
         if self.body == "rigid" and self.spreads.twist_stiffness is not None:
             raise ValueError("TruthModel.spreads.twist_stiffness needs body='multibody' (the rigid body has no joint)")
+
+    @property
+    def navigation(self) -> NavigationSpec:
+        """The navigation's design data (:class:`NavigationSpec`): the payload's mounting for a
+        multibody body, and the nominal latency (the centre of ``spreads.latency`` when drawn)."""
+        lat = self.spreads.latency
+        latency = self.sensors.latency if lat is None else 0.5 * (lat[0] + lat[1])
+        return NavigationSpec(mounting="payload" if self.body == "multibody" else "body", latency=latency)
 
     @property
     def is_design(self) -> bool:

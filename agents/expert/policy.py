@@ -37,6 +37,7 @@ class _Episode:
         self.x = None  # the latest measured state (15,), NED
         self.u = None  # the command (2,) in [0, 1] flown over the latest step
         self.u_hist: list[np.ndarray] = []  # every command of the episode (observation latency)
+        self.settings = None  # the expert's settings for this episode's navigation (flight_settings)
         self.wind: WindEstimator | None = None
         self.homing: HomingPolicy | None = None
         self.homing_steps = 0
@@ -191,10 +192,27 @@ class SCvxExpert:
             self._dp_key = key
         return self._dp
 
-    def _new_estimator(self) -> WindEstimator:
-        if not self.settings.identify:
-            return WindEstimator(self.settings)
-        return WindEstimator(self.settings, np.array(self._base().model.p, dtype=float), self._parameter_sensitivity())
+    def flight_settings(self) -> ExpertSettings:
+        """The settings an episode flies with: ``settings`` resolved against the env's navigation
+        design data (``navigation_spec``, ``titan_physics.truth.NavigationSpec``; an env without one
+        has a rigidly mounted navigation with no latency): the nominal latency where
+        ``observation_latency`` is None, and ``payload_measurement_std`` for a payload-mounted one."""
+        from titan_physics.truth import NavigationSpec
+
+        s = self.settings
+        nav = getattr(self._base(), "navigation_spec", None)
+        nav = nav if isinstance(nav, NavigationSpec) else NavigationSpec()
+        changes = {}
+        if s.observation_latency is None:
+            changes["observation_latency"] = nav.latency
+        if nav.mounting == "payload" and s.payload_measurement_std is not None:
+            changes["measurement_std"] = s.payload_measurement_std
+        return dataclasses.replace(s, **changes)
+
+    def _new_estimator(self, settings: ExpertSettings) -> WindEstimator:
+        if not settings.identify:
+            return WindEstimator(settings)
+        return WindEstimator(settings, np.array(self._base().model.p, dtype=float), self._parameter_sensitivity())
 
     def _sync_turn_gain(self, planner: ParafoilPlanner, ep: _Episode) -> None:
         """Plan on the identified turn gain (or multipliers) once it has moved by
@@ -356,19 +374,20 @@ class SCvxExpert:
         still repeats the release state)."""
         if first:
             return
-        k = self._latency_steps(dt)
+        k = self._latency_steps(ep, dt)
         if k == 0:
             ep.wind.update(ep.x, ep.u, x, base.model.p, dt, nsub)
         elif len(ep.u_hist) > k:
             ep.wind.update(ep.x, ep.u_hist[-(k + 1)], x, base.model.p, dt, nsub)
 
-    def _latency_steps(self, dt: float) -> int:
-        return int(round(self.settings.observation_latency / dt))
+    @staticmethod
+    def _latency_steps(ep: _Episode, dt: float) -> int:
+        return int(round(ep.settings.observation_latency / dt))
 
     def _current_state(self, ep: _Episode, x: np.ndarray, base, dt: float, nsub: int) -> np.ndarray:
         """The state now: the measured x predicted forward over the observation latency with the
         commands flown since it was measured, on the filter's model and wind (x itself without)."""
-        k = self._latency_steps(dt)
+        k = self._latency_steps(ep, dt)
         if k == 0 or not ep.u_hist:
             return x
         p = ep.wind.model_p(base.model.p)
@@ -391,7 +410,8 @@ class SCvxExpert:
         s = self.settings
         if new:
             ep.__init__()
-            ep.wind = self._new_estimator()
+            ep.settings = self.flight_settings()
+            ep.wind = self._new_estimator(ep.settings)
             self._estimate_wind(ep, x_meas, base, dt, nsub, first=True)
             x = x_meas
             self._plan(ep, x, warm=False)

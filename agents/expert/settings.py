@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from guidance.scvx import TRUST_REGIONS
@@ -112,7 +113,14 @@ class ExpertSettings:
         navigation's specification; whole control steps): the filter pairs each observation with
         the command flown when it was measured, and the plans and the tracking start from the
         observed state predicted forward over the latency with the commands flown since, as
-        flight software does. 0: observations are current.
+        flight software does. 0: observations are current. None (the default): the env's
+        ``navigation_spec.latency`` (``titan_physics.truth.NavigationSpec``, the nominal latency
+        of its truth model's navigation, never the episode's draw; 0 for an env without one).
+    payload_measurement_std: ``measurement_std`` for a navigation mounted on the payload (the env's
+        ``navigation_spec.mounting == "payload"``, a two-body vehicle): the payload's swing and
+        twist against the canopy, which the rigid design model does not have, enter the measured
+        velocity and rates as noise of about this size. None: ``measurement_std`` whatever the
+        mounting.
     stale_plan_limit: a plan is flown at most this long [s] past the last re-plan that should have
         replaced it; when every re-plan in that time has failed, the homing law flies (the
         documented fallback, ``fallback_law_steps``) until a cold plan succeeds, instead of
@@ -141,7 +149,8 @@ class ExpertSettings:
     identify_prior: str = "titan"
     innovation_gate: float | None = None
     wind_limit: float = 20.0
-    observation_latency: float = 0.0
+    observation_latency: float | None = None
+    payload_measurement_std: tuple[float, float, float] | None = (1e-2, 3e-2, 1e-2)
     stale_plan_limit: float = 6.0
 
     def __post_init__(self) -> None:
@@ -202,10 +211,20 @@ class ExpertSettings:
         if self.innovation_gate is not None:
             check_range(self, "innovation_gate", 1.0, 1e12)
         check_range(self, "wind_limit", 0.0, 1e3, lo_open=True)
-        check_range(self, "observation_latency", 0.0, 5.0)
+        if self.observation_latency is not None:
+            check_range(self, "observation_latency", 0.0, 5.0)
+        for name in ("measurement_std", "payload_measurement_std"):
+            std = getattr(self, name)
+            if std is None and name == "payload_measurement_std":
+                continue
+            if not (isinstance(std, tuple | list) and len(std) == 3 and all(_positive(v) for v in std)):
+                raise ValueError(
+                    f"ExpertSettings.{name} = {std!r}; allowed: three positive numbers (position, velocity, rates)"
+                    + (" or None" if name == "payload_measurement_std" else "")
+                )
+            object.__setattr__(self, name, tuple(float(v) for v in std))
         check_range(self, "stale_plan_limit", 0.0, 1e4, lo_open=True)
-        if len(self.measurement_std) != 3 or not all(s > 0 for s in self.measurement_std):
-            raise ValueError(
-                f"ExpertSettings.measurement_std = {self.measurement_std!r}; "
-                "allowed: three positive numbers (position, velocity, rates)"
-            )
+
+
+def _positive(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v > 0
