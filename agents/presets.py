@@ -44,7 +44,7 @@ EXPERT_PRESETS = {
     "expert-identify": ExpertSettings(identify="all", measurement_std=(1e-3, 1e-2, 1e-3), innovation_gate=100.0),
     "expert-true-wind": ExpertSettings(),
     "expert-true-model": ExpertSettings(),
-    "expert-canopy-attitude": ExpertSettings(),
+    "expert-canopy-attitude": ExpertSettings(payload_attitude="measured"),
 }
 
 

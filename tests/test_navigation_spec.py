@@ -73,3 +73,55 @@ def test_an_episodes_filter_uses_its_flight_settings():
 def test_the_payload_measurement_noise_is_checked(value):
     with pytest.raises(ValueError, match="payload_measurement_std"):
         ExpertSettings(payload_measurement_std=value)
+
+
+def _mean_nis(env, payload_attitude: str, seed: int) -> tuple[float, object]:
+    expert = agents.load_policy("expert", env, replan_interval=None, payload_attitude=payload_attitude)
+    obs, _ = env.reset(seed=seed, options={"truth": "multibody"})
+    expert.reset()
+    nis = []
+    for _ in range(300):
+        action, _ = expert.predict(obs)
+        nis.append(expert._episodes[0].wind.last_nis)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+    return float(np.mean(nis[10:])), expert._episodes[0]
+
+
+def test_the_observer_explains_a_payload_mounted_navigation():
+    """On the two-body vehicle the navigation measures the payload, which hangs about 5 deg nose-down
+    from the canopy and swings and twists against it. Predicted from the measured attitude, the
+    design model cannot explain the next measurement; from the observer's attitude (the design
+    model's own, its velocity reset to the measurement) it can: the filter's mean normalised
+    innovation squared falls by more than 10x (measured: about 0.2 against 8 on seeds 3 and 4, ad
+    hoc runs of this flight; the rates' innovations are the observer's own, about 0). The
+    analysis bound's preset keeps the measured attitude."""
+    env = gym.make("TitanParafoil-v0", wind="titan")
+    observer, ep = _mean_nis(env, "observer", seed=3)
+    measured, ep_measured = _mean_nis(env, "measured", seed=3)
+    assert ep.observer and ep.x_obs is not None and not ep_measured.observer
+    assert observer < measured / 10.0, (observer, measured)
+    bound = agents.load_policy("expert-canopy-attitude", env)
+    obs, _ = env.reset(seed=3, options={"truth": "multibody"})
+    bound.reset()
+    bound.predict(obs)
+    assert not bound._episodes[0].observer
+
+
+def test_a_rigid_navigation_keeps_the_measured_attitude():
+    env = gym.make("TitanParafoil-v0", wind="titan")
+    expert = agents.load_policy("expert", env, replan_interval=None)
+    obs, _ = env.reset(seed=0)
+    expert.reset()
+    for _ in range(3):
+        action, _ = expert.predict(obs)
+        obs, *_ = env.step(action)
+    ep = expert._episodes[0]
+    assert not ep.observer and ep.x_obs is None
+
+
+@pytest.mark.parametrize("field, value", [("payload_attitude", "canopy"), ("heading_gain", 0.0), ("heading_gain", 1.5)])
+def test_the_observer_settings_are_checked(field, value):
+    with pytest.raises(ValueError, match=field):
+        ExpertSettings(**{field: value})

@@ -15,7 +15,7 @@ from guidance.planner import ParafoilPlanner, PlanOptions
 from guidance.scvx import SCvxSettings
 from titan_physics.dispersions import dispersed_model
 from titan_physics.dynamics import Model, integrate
-from titan_physics.frames import enu_to_ned, ned_to_enu
+from titan_physics.frames import enu_to_ned, ned_to_enu, quat_multiply
 from titan_physics.layout import R_N, obs_to_state
 
 from .estimation import WindEstimator
@@ -38,6 +38,8 @@ class _Episode:
         self.u = None  # the command (2,) in [0, 1] flown over the latest step
         self.u_hist: list[np.ndarray] = []  # every command of the episode (observation latency)
         self.settings = None  # the expert's settings for this episode's navigation (flight_settings)
+        self.observer = False  # whether the attitude comes from the design-model observer
+        self.x_obs = None  # the observer's latest state (15,), NED
         self.wind: WindEstimator | None = None
         self.homing: HomingPolicy | None = None
         self.homing_steps = 0
@@ -192,16 +194,21 @@ class SCvxExpert:
             self._dp_key = key
         return self._dp
 
-    def flight_settings(self) -> ExpertSettings:
-        """The settings an episode flies with: ``settings`` resolved against the env's navigation
-        design data (``navigation_spec``, ``titan_physics.truth.NavigationSpec``; an env without one
-        has a rigidly mounted navigation with no latency): the nominal latency where
-        ``observation_latency`` is None, and ``payload_measurement_std`` for a payload-mounted one."""
+    def navigation(self):
+        """The env's navigation design data (``navigation_spec``, a
+        ``titan_physics.truth.NavigationSpec``); an env without one has a rigidly mounted
+        navigation with no latency."""
         from titan_physics.truth import NavigationSpec
 
-        s = self.settings
         nav = getattr(self._base(), "navigation_spec", None)
-        nav = nav if isinstance(nav, NavigationSpec) else NavigationSpec()
+        return nav if isinstance(nav, NavigationSpec) else NavigationSpec()
+
+    def flight_settings(self) -> ExpertSettings:
+        """The settings an episode flies with: ``settings`` resolved against the env's navigation
+        design data (:meth:`navigation`): the nominal latency where ``observation_latency`` is
+        None, and ``payload_measurement_std`` for a payload-mounted navigation."""
+        s = self.settings
+        nav = self.navigation()
         changes = {}
         if s.observation_latency is None:
             changes["observation_latency"] = nav.latency
@@ -402,6 +409,34 @@ class SCvxExpert:
         """The measured 15-state of row i's observation (the analysis bounds replace parts of it)."""
         return obs_to_state(obs)
 
+    def _observe(self, ep: _Episode, x: np.ndarray, base, dt: float, nsub: int) -> np.ndarray:
+        """The measured state x with the design-model observer's attitude and rates
+        (``payload_attitude="observer"``): the observer's last state propagated over one step with
+        the command flown then (the one paired with the measurement under latency) on the filter's
+        model and wind, turned about the vertical by ``heading_gain`` of the heading difference
+        between the measured air velocity and its own; its position, velocity and brakes are the
+        measurement's. While the navigation still repeats the release state, the measurement."""
+        k = self._latency_steps(ep, dt)
+        if ep.x_obs is None or len(ep.u_hist) <= k:
+            ep.x_obs = np.array(x, dtype=np.float64)
+            return ep.x_obs
+        u = ep.u_hist[-(k + 1)]
+        xn, _, _, finite = integrate(ep.x_obs, u, ep.wind.w, ep.wind.model_p(base.model.p), dt, nsub)
+        if not finite:
+            logger.warning(
+                "SCvx expert: the attitude observer diverged at t = %.1f s; restarted from the measurement", ep.t
+            )
+            ep.x_obs = np.array(x, dtype=np.float64)
+            return ep.x_obs
+        va_meas, va_obs = x[3:6] - ep.wind.w, xn[3:6] - ep.wind.w
+        d = math.atan2(va_meas[1], va_meas[0]) - math.atan2(va_obs[1], va_obs[0])
+        half = 0.5 * ep.settings.heading_gain * ((d + math.pi) % (2.0 * math.pi) - math.pi)
+        q = quat_multiply(np.array([math.cos(half), 0.0, 0.0, math.sin(half)]), xn[6:10])
+        out = np.array(x, dtype=np.float64)
+        out[6:10], out[10:13] = q / np.linalg.norm(q), xn[10:13]
+        ep.x_obs = out
+        return out
+
     def _act(self, i: int, obs: np.ndarray, new: bool) -> np.ndarray:
         ep = self._episodes[i]
         base = self._base()
@@ -411,7 +446,11 @@ class SCvxExpert:
         if new:
             ep.__init__()
             ep.settings = self.flight_settings()
+            ep.observer = self.navigation().mounting == "payload" and ep.settings.payload_attitude == "observer"
             ep.wind = self._new_estimator(ep.settings)
+        if ep.observer:
+            x_meas = self._observe(ep, x_meas, base, dt, nsub)
+        if new:
             self._estimate_wind(ep, x_meas, base, dt, nsub, first=True)
             x = x_meas
             self._plan(ep, x, warm=False)
@@ -429,7 +468,7 @@ class SCvxExpert:
                 elif ep.plan.t_f - (ep.t - ep.plan_t0) > s.min_time_to_go:
                     self._plan(ep, x, warm=True)
         if ep.plan is None:
-            return self._homing_action(i, ep, obs, new)
+            return self._homing_action(i, ep, obs, new, x_meas)
         plan = ep.plan
         tp = ep.t - ep.plan_t0
         u = plan.control(tp + 0.5 * dt)
@@ -442,7 +481,7 @@ class SCvxExpert:
         ep.u_hist.append(u)
         return (2.0 * u - 1.0).astype(np.float32)
 
-    def _homing_action(self, i: int, ep: _Episode, obs: np.ndarray, new: bool) -> np.ndarray:
+    def _homing_action(self, i: int, ep: _Episode, obs: np.ndarray, new: bool, x_meas: np.ndarray) -> np.ndarray:
         """The documented fallback law: the homing law (``agents.homing``) flies while no usable
         plan exists; counted in ``last_episode_stats``."""
         if ep.homing is None:
@@ -452,7 +491,7 @@ class SCvxExpert:
         ep.homing_steps += 1
         ep.stats["fallback_law_steps"] = ep.homing_steps
         ep.stats["fallback_law_used"] = True
-        ep.x, ep.u = obs_to_state(obs), (a.astype(np.float64) + 1.0) / 2.0
+        ep.x, ep.u = x_meas, (a.astype(np.float64) + 1.0) / 2.0
         ep.u_hist.append(ep.u)
         return a
 

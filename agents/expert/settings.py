@@ -39,6 +39,9 @@ class IdentificationPrior:
 #: designer's uncertainty of the Titan aerodynamics, 10 % on the force and moment coefficients and
 #: 20 % on the brake effectiveness (the same figures as the simulator's "titan" dispersions,
 #: docs/model.md "Dispersions", but its own statement: widening the simulator's spreads leaves it).
+#: What ``ExpertSettings.payload_attitude`` takes.
+PAYLOAD_ATTITUDES = ("observer", "measured")
+
 IDENTIFICATION_PRIORS = {
     "none": IdentificationPrior(),
     "titan": IdentificationPrior(force=0.10, moment=0.10, brake=0.20),
@@ -121,6 +124,16 @@ class ExpertSettings:
         twist against the canopy, which the rigid design model does not have, enter the measured
         velocity and rates as noise of about this size. None: ``measurement_std`` whatever the
         mounting.
+    payload_attitude: the attitude and body rates the expert plans and filters from with a
+        payload-mounted navigation: "observer" (the default), the design model's own, propagated
+        each step from the last estimate with the command flown, its position and velocity reset
+        to the measurement and its heading turned towards the measured air-velocity heading by
+        ``heading_gain``: the design model's attitude that explains the measured motion (the
+        payload's hangs, swings and twists against the canopy, and predicted from it the design
+        model cannot explain the next measurement); "measured": the navigation's (the
+        payload's). A rigidly mounted navigation's attitude is always the measured one.
+    heading_gain: the fraction of the heading difference between the measured air velocity and
+        the observer's that each step turns the observer by, in (0, 1].
     stale_plan_limit: a plan is flown at most this long [s] past the last re-plan that should have
         replaced it; when every re-plan in that time has failed, the homing law flies (the
         documented fallback, ``fallback_law_steps``) until a cold plan succeeds, instead of
@@ -151,6 +164,8 @@ class ExpertSettings:
     wind_limit: float = 20.0
     observation_latency: float | None = None
     payload_measurement_std: tuple[float, float, float] | None = (1e-2, 3e-2, 1e-2)
+    payload_attitude: str = "observer"
+    heading_gain: float = 0.5
     stale_plan_limit: float = 6.0
 
     def __post_init__(self) -> None:
@@ -224,6 +239,11 @@ class ExpertSettings:
                 )
             object.__setattr__(self, name, tuple(float(v) for v in std))
         check_range(self, "stale_plan_limit", 0.0, 1e4, lo_open=True)
+        if self.payload_attitude not in PAYLOAD_ATTITUDES:
+            raise ValueError(
+                f"ExpertSettings.payload_attitude = {self.payload_attitude!r}; allowed: {list(PAYLOAD_ATTITUDES)}"
+            )
+        check_range(self, "heading_gain", 0.0, 1.0, lo_open=True)
 
 
 def _positive(v) -> bool:
