@@ -175,3 +175,32 @@ def test_the_canopy_attitude_bound_reads_the_canopy_in_a_multibody_world_only():
     )
     with pytest.raises(ValueError, match="TitanParafoil env"):
         agents.load_policy("expert-canopy-attitude", object())
+
+
+@pytest.mark.parametrize(
+    "truth, dispersions",
+    [("structural", "none"), ("structural-nav", "titan")],
+    ids=["structural", "both, noisy navigation"],
+)
+@pytest.mark.parametrize("name", ["expert", "expert-identify"])
+def test_the_experts_estimates_stay_finite_in_every_world(name, truth, dispersions):
+    """The worlds of the mismatch study that the design model does not describe (the two-body vehicle
+    with late observations; with the dispersions and a noisy, biased navigation as well; the
+    design-model worlds fly in the dispersion and identification tests), an off-nominal start in
+    titan wind: every step's wind estimate and identified multipliers are finite and physical, no
+    plan is flown stale, and the expert lands (the miss itself is the study's)."""
+    env = gym.make("TitanParafoil-v0", wind="titan", truth=truth, dispersions=dispersions)
+    expert = agents.load_policy(name, env)
+    obs, _ = env.reset(seed=11, options={"r0_scale": 1.1, "v0_scale": 0.9})
+    expert.reset()
+    while True:
+        action, _ = expert.predict(obs, deterministic=True)
+        assert np.all(np.isfinite(action))
+        f = expert._episodes[0].wind
+        assert np.all(np.isfinite(f.w)) and np.linalg.norm(f.w) <= f.s.wind_limit + 1e-9
+        assert np.all(np.isfinite(f.m)) and np.all(np.isfinite(f.P))
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    assert terminated and np.isfinite(info["miss_distance"])
+    assert expert.last_episode_stats["stale_plans_dropped"] == 0
