@@ -17,6 +17,7 @@ from titan_physics.dispersions import dispersed_model
 from titan_physics.dynamics import Model, integrate
 from titan_physics.frames import enu_to_ned, ned_to_enu, quat_multiply
 from titan_physics.layout import R_N, obs_to_state
+from titan_physics.truth import NavigationSpec
 
 from .estimation import WindEstimator
 from .settings import ExpertSettings
@@ -79,6 +80,9 @@ class SCvxExpert:
     (control steps flown by the homing law, ``agents.homing``, because no usable plan existed);
     ``first_plan``: the episode's first plan (``converged`` by its SCvx test, ``usable``,
     ``iterations``, ``wall_s`` and ``solver_s`` [s] over its ``solves``, fallback solves included).
+    Each episode flies ``flight_settings()``: the settings resolved against the env's navigation
+    design data (``navigation_spec``: the nominal latency, and for a payload-mounted navigation the
+    payload's measurement noise and the design-model attitude observer, ``payload_attitude``).
     Keyword ``overrides`` replace fields of ``settings`` (``ExpertSettings``), so that
     ``load_policy("expert", env, replan_interval=None)`` plans once per episode.
     """
@@ -194,12 +198,10 @@ class SCvxExpert:
             self._dp_key = key
         return self._dp
 
-    def navigation(self):
+    def navigation(self) -> NavigationSpec:
         """The env's navigation design data (``navigation_spec``, a
         ``titan_physics.truth.NavigationSpec``); an env without one has a rigidly mounted
         navigation with no latency."""
-        from titan_physics.truth import NavigationSpec
-
         nav = getattr(self._base(), "navigation_spec", None)
         return nav if isinstance(nav, NavigationSpec) else NavigationSpec()
 
