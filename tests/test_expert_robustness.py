@@ -179,16 +179,15 @@ def test_the_canopy_attitude_bound_reads_the_canopy_in_a_multibody_world_only():
 
 @pytest.mark.parametrize(
     "truth, dispersions",
-    [("structural", "none"), ("structural-nav", "titan")],
-    ids=["structural", "both, noisy navigation"],
+    [("rigid", "none"), ("rigid", "titan"), ("structural", "none"), ("structural-nav", "titan")],
+    ids=["exact", "parametric", "structural", "both, noisy navigation"],
 )
 @pytest.mark.parametrize("name", ["expert", "expert-identify"])
 def test_the_experts_estimates_stay_finite_in_every_world(name, truth, dispersions):
-    """The worlds of the mismatch study that the design model does not describe (the two-body vehicle
-    with late observations; with the dispersions and a noisy, biased navigation as well; the
-    design-model worlds fly in the dispersion and identification tests), an off-nominal start in
-    titan wind: every step's wind estimate and identified multipliers are finite and physical, no
-    plan is flown stale, and the expert lands (the miss itself is the study's)."""
+    """Each world of the mismatch study (the two-body vehicle with late observations; the last with
+    the dispersions and a noisy, biased navigation as well), an off-nominal start in titan wind:
+    every step's wind estimate and identified multipliers are finite and physical, no plan is flown
+    stale, and the expert lands (the miss itself is the study's, docs/results/mismatch_full_grid)."""
     env = gym.make("TitanParafoil-v0", wind="titan", truth=truth, dispersions=dispersions)
     expert = agents.load_policy(name, env)
     obs, _ = env.reset(seed=11, options={"r0_scale": 1.1, "v0_scale": 0.9})
