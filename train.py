@@ -36,6 +36,7 @@ from agents.training import (
     train,
 )
 from titan_physics.dispersions import DISPERSION_PRESETS
+from titan_physics.truth import TRUTH_PRESETS
 from titan_physics.warmup import ensure_compiled
 
 
@@ -52,6 +53,13 @@ def build_parser() -> argparse.ArgumentParser:
         choices=list(DISPERSION_PRESETS),
         default="none",
         help="model dispersions of the training and evaluation envs (domain randomisation; default: none)",
+    )
+    p.add_argument(
+        "--truth",
+        choices=list(TRUTH_PRESETS),
+        default="rigid",
+        help="truth model of the training and evaluation envs (structural: a vehicle that is not the prior's "
+        "design model; default: rigid, the design model)",
     )
     p.add_argument("--out", default="runs", help="parent directory of the run directory")
     p.add_argument(
@@ -153,6 +161,7 @@ def parse_args(argv=None) -> TrainConfig:
         wind=a.wind,
         start=a.start,
         dispersions=a.dispersions,
+        truth=a.truth,
         out=a.out,
         prior=a.prior,
         prior_kwargs=parse_assignments(a.prior_kwarg, "--prior-kwarg"),

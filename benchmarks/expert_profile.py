@@ -1,13 +1,17 @@
 """Where the expert's time goes: a profile of a cold plan, a warm re-plan and one expert episode.
 
     python -m benchmarks.expert_profile [--wind titan] [--seed 0] [--top 0]
+    python -m benchmarks.expert_profile --policy expert-identify --truth structural --dispersions titan --episodes 3
 
 Each of the three is run once to compile (numba kernels, the cvxpy/Clarabel builds) and then once
 under ``cProfile``; the profile's cumulative times are summed into the stages of a plan
 (``STAGES``: discretization, refill of the subproblem's numbers, the solve, solution extraction,
 the reachability and fallback checks) and of the flight between plans (the LQR gains, the wind
 filter, the env's step). A stage's time includes what it calls; the stages are disjoint by
-construction (none calls another), and "other" is the rest of the total. The profiler's clock is
+construction (none calls another), and "other" is the rest of the total. ``--policy``, ``--truth``
+and ``--dispersions`` choose the episode's expert and world, and ``--episodes N`` profiles N
+episodes (seeds ``seed`` .. ``seed + N - 1`` of the nominal cell) together; the episode lines also
+give the CPU time per control step, the floor of a residual's training rate on that prior. The profiler's clock is
 the process's CPU time (``time.process_time``), so that other processes on a loaded machine do
 not inflate a stage. cProfile's own overhead
 weighs on Python-heavy stages more than on compiled ones, so the shares are what to read, not the
@@ -59,8 +63,9 @@ STAGES: dict[str, tuple[tuple[str, str], ...]] = {
         ("guidance/scvx.py", "_defect_ratio"),
     ),
     "reachability and fallback checks (flown_miss)": (("guidance/planner.py", "flown_miss"),),
-    "LQR gains": (("agents/expert.py", "_lqr_gains"), ("agents/expert_policy.py", "_lqr_gains")),
-    "wind filter": (("agents/expert.py", "update"), ("agents/expert_filter.py", "update")),
+    "LQR gains": (("agents/expert/policy.py", "_lqr_gains"),),
+    "filter (wind and identified multipliers)": (("agents/expert/estimation.py", "update"),),
+    "attitude observer (two-body vehicle)": (("agents/expert/policy.py", "_observe"),),
     "env step": (("titan_env/env.py", "step"),),
 }
 #: nested lines: the native Clarabel solve and setup inside "solve"
@@ -114,6 +119,10 @@ def main() -> None:
     ap.add_argument("--wind", default="titan", help="the episode's wind model (default titan)")
     ap.add_argument("--seed", type=int, default=0, help="the seed index of the nominal cell (evaluate.py's)")
     ap.add_argument("--top", type=int, default=0, help="also print the N functions of largest cumulative time")
+    ap.add_argument("--policy", default="expert", help="the episode's expert, a registered name (default expert)")
+    ap.add_argument("--truth", default="rigid", help="the episode's truth model preset (default rigid)")
+    ap.add_argument("--dispersions", default="none", help="the episode's model dispersions (default none)")
+    ap.add_argument("--episodes", type=int, default=1, help="episodes profiled together (default 1)")
     a = ap.parse_args()
     import gymnasium as gym
 
@@ -154,16 +163,28 @@ def main() -> None:
     prof, p = _profile(warm)
     breakdown(f"warm re-plan ({len(p.result.iterations)} SCvx iterations)", prof, a.top)
 
-    env = gym.make("TitanParafoil-v0", wind=a.wind)
-    policy = load_policy("expert", env)
-    config = EvalConfig(policies=("expert",), grid="paper", wind=a.wind, seeds=a.seed + 1, workers=1)
-    task = next(t for t in make_tasks(config) if (t.r0_scale, t.v0_scale, t.seed) == (1.0, 1.0, a.seed))
-    run_episode(env, policy, task)  # compiles the rest (the LQR's fixed-time discretization, ...)
-    prof, (row, _) = _profile(lambda: run_episode(env, policy, task))
-    stats = policy.last_episode_stats
+    env = gym.make("TitanParafoil-v0", wind=a.wind, truth=a.truth, dispersions=a.dispersions)
+    policy = load_policy(a.policy, env)
+    config = EvalConfig(policies=(a.policy,), grid="paper", wind=a.wind, seeds=a.seed + a.episodes, workers=1)
+    tasks = [t for t in make_tasks(config) if (t.r0_scale, t.v0_scale) == (1.0, 1.0) and t.seed >= a.seed]
+    run_episode(env, policy, tasks[0])  # compiles the rest (the LQR's fixed-time discretization, ...)
+    rows, plans = [], 0
+
+    def episodes():
+        nonlocal plans
+        for task in tasks:
+            rows.append(run_episode(env, policy, task)[0])
+            plans += policy.last_episode_stats.get("plans", 0)
+
+    prof, _ = _profile(episodes)
+    dt = env.unwrapped._dt  # the control step [s]
+    steps = sum(round(float(r["flight_time"]) / dt) for r in rows if math.isfinite(r["flight_time"]))
+    misses = ", ".join(f"{r.get('miss_distance', float('nan')):.2f}" for r in rows)
+    per_step = f", {1e3 * pstats.Stats(prof).total_tt / steps:.2f} CPU-ms a control step" if steps else ""
     breakdown(
-        f"one expert episode (nominal start, {a.wind} wind, seed {a.seed}: {stats.get('plans', '?')} plans, "
-        f"miss {row.get('miss_distance', float('nan')):.2f} m)",
+        f"{len(rows)} {a.policy} episode(s) (nominal start, {a.wind} wind, truth {a.truth}, dispersions "
+        f"{a.dispersions}, seeds {tasks[0].seed}-{tasks[-1].seed}: {plans} plans, {steps} control steps{per_step}; "
+        f"miss {misses} m)",
         prof,
         a.top,
     )

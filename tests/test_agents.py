@@ -259,6 +259,16 @@ def test_hyperparams_resolution_and_errors(tmp_path):
     assert dr.env_kwargs == {"wind": "titan", "start": "random", "dispersions": "titan", "reward": {"miss": 2.0}}
     with pytest.raises(ValueError, match=r"dispersions = 'titanic' is unknown; allowed: \['none', 'titan'\]"):
         TrainConfig(agent="ppo", dispersions="titanic")
+    both = resolve_hyperparams(TrainConfig(agent="residual", dispersions="titan", truth="structural"))
+    assert both.env_kwargs["truth"] == "structural" and both.env_kwargs["dispersions"] == "titan"
+    assert "truth" not in resolve_hyperparams(TrainConfig(agent="ppo")).env_kwargs  # rigid: as before
+    with pytest.raises(ValueError, match=r"truth = 'stuctural' is unknown; allowed: \['rigid', 'multibody'"):
+        TrainConfig(agent="ppo", truth="stuctural")
+    from agents.training import evaluate_command
+
+    cmd = evaluate_command("runs/r", TrainConfig(agent="residual", dispersions="titan", truth="structural"))
+    assert "--wind titan --dispersions titan --truth structural --seeds 3" in cmd  # the world it trained in
+    assert "--truth" not in evaluate_command("runs/r", TrainConfig(agent="residual"))
     with pytest.raises(ValueError, match="unknown hyperparameter.*learning_rat"):
         resolve_hyperparams(TrainConfig(agent="ppo", hyperparams={"learning_rat": 1e-3}))
     with pytest.raises(ValueError, match="unknown option"):

@@ -20,6 +20,7 @@ import yaml
 
 import titan_env
 from titan_physics.dispersions import DISPERSION_PRESETS
+from titan_physics.truth import TRUTH_PRESETS
 from titan_physics.wind import WIND_NAMES
 
 from ..learned import AGENTS, OPTION_KEYS, TrainingOptions
@@ -59,6 +60,9 @@ class TrainConfig:
     dispersions: the env's model dispersions preset (``titan_physics.dispersions.DISPERSION_PRESETS``)
         of the training and evaluation envs (domain randomisation: each episode flies a model drawn
         from its seed); "none" flies the exact model.
+    truth: the env's truth model preset (``titan_physics.truth.TRUTH_PRESETS``) of the training and
+        evaluation envs: "rigid" flies the design model; "structural" (with ``dispersions``, the
+        mismatch study's "both" world) trains where the vehicle is not the model its prior plans on.
     out: parent directory of the run directory.
     prior, prior_kwargs: the residual's prior, ``load_policy(prior, env, **prior_kwargs)``
         (e.g. the expert with a cheaper planning setting).
@@ -92,6 +96,7 @@ class TrainConfig:
     wind: str = "titan"
     start: str = "random"
     dispersions: str = "none"
+    truth: str = "rigid"
     out: str = "runs"
     prior: str = "expert"
     prior_kwargs: dict = field(default_factory=dict)
@@ -131,6 +136,8 @@ class TrainConfig:
             raise ValueError(f"start = {self.start!r} is unknown; allowed: {STARTS}")
         if self.dispersions not in DISPERSION_PRESETS:
             raise ValueError(f"dispersions = {self.dispersions!r} is unknown; allowed: {list(DISPERSION_PRESETS)}")
+        if self.truth not in TRUTH_PRESETS:
+            raise ValueError(f"truth = {self.truth!r} is unknown; allowed: {list(TRUTH_PRESETS)}")
         if not isinstance(self.out, (str, Path)) or not str(self.out):
             raise ValueError(f"out = {self.out!r}; allowed: a directory path")
         if not isinstance(self.prior, str) or not self.prior:
@@ -353,7 +360,7 @@ def load_hyperparams(path, env_id: str) -> dict:
 def resolve_hyperparams(config: TrainConfig) -> Hyperparams:
     """The YAML entry of ``config.env_id`` with ``config.hyperparams`` over it, then the fields of
     ``config`` over that: n_envs, timesteps, residual_scale; env options in the order YAML
-    ``env_kwargs`` < ``wind``/``start``/``dispersions`` < ``config.env_kwargs``."""
+    ``env_kwargs`` < ``wind``/``start``/``dispersions``/``truth`` < ``config.env_kwargs``."""
     where = f"{config.hyperparams_file} [{config.env_id}]"
     entry = load_hyperparams(config.hyperparams_file, config.env_id)
     entry.update(config.hyperparams)
@@ -395,6 +402,8 @@ def resolve_hyperparams(config: TrainConfig) -> Hyperparams:
     env_kwargs.update(wind=config.wind, start=config.start)
     if config.dispersions != "none":  # only when set, so that the runs made before it resume unchanged
         env_kwargs["dispersions"] = config.dispersions
+    if config.truth != "rigid":  # likewise
+        env_kwargs["truth"] = config.truth
     env_kwargs.update(config.env_kwargs)  # explicit env options win
     titan_env.EnvConfig.from_kwargs(None, **env_kwargs)  # validates names and values now, not in a worker
     return Hyperparams(

@@ -440,9 +440,13 @@ def _train(config: TrainConfig, hp: Hyperparams, resume: Resume | None, stop: St
 
 def evaluate_command(run_dir, config: TrainConfig) -> str:
     """The command that evaluates the agent saved in ``run_dir`` over the paper's grid, in the
-    training wind, with the results in ``<run_dir>/evaluation``."""
+    training wind and the training world (a run under dispersions or a truth model flies the
+    dispersion or the mismatch study), with the results in ``<run_dir>/evaluation``."""
     d = Path(run_dir)
+    world = (f" --dispersions {config.dispersions}" if config.dispersions != "none" else "") + (
+        f" --truth {config.truth}" if config.truth != "rigid" else ""
+    )
     return (
-        f"python evaluate.py --policies {shlex.quote(str(d))} --grid paper --wind {config.wind} --seeds 3 "
+        f"python evaluate.py --policies {shlex.quote(str(d))} --grid paper --wind {config.wind}{world} --seeds 3 "
         f"--out {shlex.quote(str(d / 'evaluation'))}"
     )
