@@ -76,6 +76,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="keyword for the prior's factory, e.g. replan_interval=null (repeatable)",
     )
     p.add_argument(
+        "--prior-features",
+        action="store_true",
+        help="residual: also observe the prior's guidance state (tracking error, time to go, aim point, wind estimate)",
+    )
+    p.add_argument(
         "--residual-scale", type=float, default=None, help="residual's scale in (0, 2] (default: the YAML's, else 0.5)"
     )
     p.add_argument(
@@ -166,6 +171,7 @@ def parse_args(argv=None) -> TrainConfig:
         prior=a.prior,
         prior_kwargs=parse_assignments(a.prior_kwarg, "--prior-kwarg"),
         residual_scale=a.residual_scale,
+        prior_features=a.prior_features,
         hyperparams_file=a.hyperparams_file,
         hyperparams=parse_assignments(a.hyperparams, "--hyperparams"),
         env_kwargs=parse_assignments(a.env_kwarg, "--env-kwarg"),

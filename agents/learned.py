@@ -40,7 +40,7 @@ from titan_physics.layout import OBS_BASE_DIM
 from titan_physics.validation import check_range
 
 from .registry import load_policy
-from .residual import ACTION_DIM, check_residual_scale, compose_action, query_prior
+from .residual import ACTION_DIM, PRIOR_FEATURE_DIM, check_residual_scale, compose_action, query_features, query_prior
 
 logger = logging.getLogger(__name__)
 
@@ -279,8 +279,9 @@ def raw_obs_dim(model_dim: int, features: bool) -> int:
 class LearnedResidualPolicy(LearnedPolicy):
     """A trained residual composed with its prior: raw env obs in, clipped env action out.
 
-    Per call: query the prior on the raw obs (passing ``episode_start`` on), append its action,
-    normalise with the saved statistics, predict the residual and return
+    Per call: query the prior on the raw obs (passing ``episode_start`` on), append its action
+    (and its guidance features, when ``agent.json`` records ``prior_features: true``), normalise
+    with the saved statistics, predict the residual and return
     ``clip(prior + residual_scale * residual, -1, 1)``. ``reset()`` resets the prior.
     """
 
@@ -290,7 +291,15 @@ class LearnedResidualPolicy(LearnedPolicy):
             raise ValueError(f"prior = {prior!r}; allowed: an object with SB3's predict")
         self.prior = prior
         self.residual_scale = check_residual_scale(residual_scale)
-        self.base_dim = self.obs_dim - ACTION_DIM
+        self.prior_features = self.meta.get("prior_features", False)
+        if not isinstance(self.prior_features, bool):
+            raise ValueError(f"agent.json: prior_features = {self.prior_features!r}; allowed: true or false")
+        if self.prior_features and not callable(getattr(prior, "guidance_features", None)):
+            raise ValueError(
+                f"the residual observes its prior's guidance features, and prior {type(prior).__name__} has no "
+                "guidance_features(); allowed: an SCvx expert"
+            )
+        self.base_dim = self.obs_dim - ACTION_DIM - (PRIOR_FEATURE_DIM if self.prior_features else 0)
 
     def reset(self) -> None:
         reset = getattr(self.prior, "reset", None)
@@ -315,7 +324,10 @@ class LearnedResidualPolicy(LearnedPolicy):
         single = obs.ndim == 1
         batch = obs[None] if single else obs
         prior_action = query_prior(self.prior, obs, episode_start).reshape(batch.shape[0], ACTION_DIM)
-        aug = np.concatenate([batch, prior_action], axis=1)
+        parts = [batch, prior_action]
+        if self.prior_features:
+            parts.append(query_features(self.prior, batch.shape[0]))
+        aug = np.concatenate(parts, axis=1)
         residual, _ = self.model.predict(self.normalize(aug), deterministic=deterministic)
         action = compose_action(prior_action, residual, self.residual_scale)
         return (action[0] if single else action), state
@@ -364,7 +376,8 @@ def _load(agent: str, env, path, device: str):
             f"{model.observation_space.shape}; the two files are not of one agent"
         )
     n_env = _obs_dim(env) if env is not None else None
-    n_model = int(model.observation_space.shape[0]) - (ACTION_DIM if agent == "residual" else 0)
+    extra = ACTION_DIM + (PRIOR_FEATURE_DIM if meta.get("prior_features") is True else 0)
+    n_model = int(model.observation_space.shape[0]) - (extra if agent == "residual" else 0)
     n_model = raw_obs_dim(n_model, options.features)
     if n_env is not None and n_env != n_model:
         raise ValueError(

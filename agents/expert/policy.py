@@ -24,6 +24,23 @@ from .settings import ExpertSettings
 
 logger = logging.getLogger(__name__)
 
+#: The expert's guidance state after each ``predict``, what ``guidance_features`` returns (NED,
+#: target origin): how far the flight is off its plan, what the plan has left and where it aims.
+GUIDANCE_FEATURES = (
+    "tracking_error_n",  # m: the state the expert flies from minus the plan's, at this time
+    "tracking_error_e",
+    "tracking_error_d",
+    "tracking_error_vn",  # m/s
+    "tracking_error_ve",
+    "tracking_error_vd",
+    "time_to_go",  # s: the plan's time left (0 without a plan)
+    "aim_n",  # m: the plan's touchdown point (the target, or the best reachable point)
+    "aim_e",
+    "min_landing_error",  # 1 when the plan flies to the best reachable point, else 0
+    "wind_n",  # m/s: the filter's wind estimate
+    "wind_e",
+)
+
 
 class _Episode:
     """Per-environment state of the expert within one episode."""
@@ -45,6 +62,7 @@ class _Episode:
         self.homing: HomingPolicy | None = None
         self.homing_steps = 0
         self.steps = 0
+        self.features = np.zeros(len(GUIDANCE_FEATURES))  # guidance_features after the latest step
         self.stats = {
             "wind_replans": 0,
             "plans": 0,
@@ -133,6 +151,15 @@ class SCvxExpert:
             actions[i] = self._act(i, batch[i], new)
         self._fresh = False
         return (actions[0] if single else actions), state
+
+    def guidance_features(self) -> np.ndarray:
+        """(k, 12) float32, one row per row of the latest ``predict`` batch: its guidance state
+        (``GUIDANCE_FEATURES``: tracking error against the plan flown, the plan's time to go, its
+        aim point, whether it is a best-reachable fallback, the wind estimate), zeros but the wind
+        while no plan flies. What a learned correction on top of the expert can observe of it."""
+        if not self._episodes:
+            raise RuntimeError("guidance_features() before the first predict()")
+        return np.stack([ep.features for ep in self._episodes]).astype(np.float32)
 
     @property
     def last_episode_stats(self) -> dict:
@@ -469,14 +496,20 @@ class SCvxExpert:
                     self._plan(ep, x, warm=False)
                 elif ep.plan.t_f - (ep.t - ep.plan_t0) > s.min_time_to_go:
                     self._plan(ep, x, warm=True)
+        ep.features = np.zeros(len(GUIDANCE_FEATURES))
+        ep.features[10:12] = ep.wind.w[0:2]
         if ep.plan is None:
             return self._homing_action(i, ep, obs, new, x_meas)
         plan = ep.plan
         tp = ep.t - ep.plan_t0
         u = plan.control(tp + 0.5 * dt)
+        dx = x - plan.state(min(tp, plan.t_f))
+        ep.features[0:6] = dx[0:6]
+        ep.features[6] = max(plan.t_f - tp, 0.0)
+        ep.features[7:9] = plan.X[-1, 0:2]
+        ep.features[9] = float(plan.fallback == "min_landing_error")
         if ep.gains is not None and tp < plan.t_f:
             k = min(int(tp / plan.t_f * (len(plan.t) - 1)), len(ep.gains) - 1)
-            dx = x - plan.state(tp)
             u = u - ep.gains[k] @ dx
         u = np.clip(u, 0.0, 1.0)
         ep.x, ep.u = x_meas, u

@@ -67,6 +67,8 @@ class TrainConfig:
     prior, prior_kwargs: the residual's prior, ``load_policy(prior, env, **prior_kwargs)``
         (e.g. the expert with a cheaper planning setting).
     residual_scale: in (0, 2]; None: the YAML's ``env_kwargs.residual_scale``, else 0.5.
+    prior_features: the residual also observes its prior's guidance state (an SCvx expert's
+        ``guidance_features``: tracking error, time to go, aim point, wind estimate); residual only.
     hyperparams_file: rl-zoo3-format YAML; hyperparams: overrides of its entry (key -> value).
     env_kwargs: extra TitanParafoil-v0 options, over the YAML's ``env_kwargs``.
     critic_warmup_steps: env steps (all envs together) of zero-residual rollouts to fit the
@@ -101,6 +103,7 @@ class TrainConfig:
     prior: str = "expert"
     prior_kwargs: dict = field(default_factory=dict)
     residual_scale: float | None = None
+    prior_features: bool = False
     hyperparams_file: str = str(HYPERPARAMS_FILE)
     hyperparams: dict = field(default_factory=dict)
     env_kwargs: dict = field(default_factory=dict)
@@ -147,6 +150,10 @@ class TrainConfig:
                 raise ValueError(f"{name} = {getattr(self, name)!r}; allowed: a dict")
         if self.residual_scale is not None:
             check_residual_scale(self.residual_scale)
+        if not isinstance(self.prior_features, bool):
+            raise ValueError(f"prior_features = {self.prior_features!r}; allowed: true or false")
+        if self.prior_features and self.agent != "residual":
+            raise ValueError(f"prior_features with agent = {self.agent!r}; allowed: only for 'residual'")
         for name in ("critic_warmup_steps", "eval_freq", "checkpoint_freq"):
             v = getattr(self, name)
             if not _is_int(v) or v < 0:

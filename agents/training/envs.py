@@ -48,7 +48,8 @@ class EnvFactory:
     """Builds one (picklable, for SubprocVecEnv) env: TitanParafoil-v0 with ``env_kwargs``,
     optionally cycling through evaluation ``cells``, with the training ``options`` (keywords of
     ``with_training_options``), and for the residual wrapped with a fresh prior
-    ``load_policy(prior, env, **prior_kwargs)``."""
+    ``load_policy(prior, env, **prior_kwargs)`` (observing its guidance features with
+    ``prior_features``)."""
 
     def __init__(
         self,
@@ -59,9 +60,10 @@ class EnvFactory:
         residual_scale: float | None = None,
         cells=None,
         options: dict | None = None,
+        prior_features: bool = False,
     ) -> None:
         self.agent, self.env_kwargs, self.prior = agent, dict(env_kwargs), prior
-        self.options = dict(options or {})
+        self.options, self.prior_features = dict(options or {}), prior_features
         self.prior_kwargs, self.residual_scale, self.cells = dict(prior_kwargs or {}), residual_scale, cells
 
     def __call__(self) -> gym.Env:
@@ -76,7 +78,7 @@ class EnvFactory:
             env = with_training_options(env, **self.options)
         if self.agent == "residual":
             prior = self.prior if not isinstance(self.prior, str) else load_policy(self.prior, env, **self.prior_kwargs)
-            env = ResidualWrapper(env, prior, self.residual_scale)
+            env = ResidualWrapper(env, prior, self.residual_scale, self.prior_features)
         return env
 
 
@@ -84,7 +86,16 @@ def _factory(config: TrainConfig, hp: Hyperparams, cells=None, shaping: bool = T
     options = hp.options.env_options()
     if not shaping:
         options["shaping_gamma"] = None
-    return EnvFactory(config.agent, hp.env_kwargs, config.prior, config.prior_kwargs, hp.residual_scale, cells, options)
+    return EnvFactory(
+        config.agent,
+        hp.env_kwargs,
+        config.prior,
+        config.prior_kwargs,
+        hp.residual_scale,
+        cells,
+        options,
+        config.prior_features,
+    )
 
 
 def _native_available() -> bool:

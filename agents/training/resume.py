@@ -8,7 +8,8 @@ why (:func:`checkpoint_problem`).
 A resume keeps its word. What the model *is* and the task it learned cannot change (the agent, the
 training options -- decision interval, features, shaping --, the world -- wind, dispersions, the truth
 model's vehicle, aero, atmosphere and integrator, the reward, the wind-estimate noise --, the network
-and the normalisation, and for the residual its scale and prior): :func:`check_fixed` refuses a
+and the normalisation, and for the residual its scale, prior and whether it observes the prior's
+guidance features): :func:`check_fixed` refuses a
 resume that changes any of them, naming each. The learning settings (:data:`RESUMABLE_PPO_KEYS`,
 ``n_envs``, ``seed``, the vector-env kind and the start distribution :data:`RESUMABLE_ENV_KEYS`) may
 change; ``train`` applies them to the loaded model and records them, with the timestep they apply
@@ -242,6 +243,7 @@ def fixed_settings(record: dict, kind: str = "config") -> dict:
             "residual_scale": residual.get("residual_scale"),
             "prior": residual.get("prior", "expert"),
             "prior_kwargs": residual.get("prior_kwargs") or {},
+            "prior_features": bool(residual.get("prior_features", False)),
         }
     return fixed
 

@@ -86,7 +86,12 @@ def agent_meta(config: TrainConfig, hp: Hyperparams, model) -> dict:
         **plain_data(hp.options.as_dict()),
     }
     if config.agent == "residual":
-        meta.update(residual_scale=hp.residual_scale, prior=config.prior, prior_kwargs=plain_data(config.prior_kwargs))
+        meta.update(
+            residual_scale=hp.residual_scale,
+            prior=config.prior,
+            prior_kwargs=plain_data(config.prior_kwargs),
+            prior_features=config.prior_features,
+        )
     return meta
 
 
