@@ -172,6 +172,9 @@ def test_training_options_resolve_from_the_yaml_and_the_config(tmp_path):
     )
     assert (cfg.decision_interval, cfg.features, cfg.shaping_gamma, cfg.shaping_weight) == (3, False, 0.95, 2.0)
     assert train_script.parse_args(["--agent", "ppo"]).features is None  # the YAML's
+    world = train_script.parse_args(["--truth", "structural", "--dispersions", "titan", "--prior-features"])
+    assert (world.truth, world.dispersions, world.prior_features) == ("structural", "titan", True)
+    assert train_script.parse_args([]).truth == "rigid" and train_script.parse_args([]).prior_features is False
 
 
 def test_ppo_with_options_flies_a_plain_env_holding_each_action(tmp_path):
