@@ -300,18 +300,26 @@ class LearnedResidualPolicy(LearnedPolicy):
                 "guidance_features(); allowed: an SCvx expert"
             )
         self.base_dim = self.obs_dim - ACTION_DIM - (PRIOR_FEATURE_DIM if self.prior_features else 0)
+        self._corrections: list[float] = []  # row 0's mean |action - prior action| per step, this episode
 
     def reset(self) -> None:
+        self._corrections = []
         reset = getattr(self.prior, "reset", None)
         if callable(reset):
             reset()
 
     @property
-    def last_episode_stats(self) -> dict | None:
-        """The prior's statistics of the latest episode (an SCvx expert's plan counts and times,
-        which the evaluation records), where it keeps them; None otherwise."""
+    def last_episode_stats(self) -> dict:
+        """The latest episode's statistics (row 0): how much the residual corrected its prior,
+        ``correction_mean`` and ``correction_max`` (the mean over the brakes of |action - prior
+        action| per control step, averaged and at its largest, in command units of [-1, 1]), and
+        the prior's own (an SCvx expert's plan counts and times), where it keeps them; the
+        evaluation records them."""
         stats = getattr(self.prior, "last_episode_stats", None)
-        return stats if isinstance(stats, dict) else None
+        out = dict(stats) if isinstance(stats, dict) else {}
+        if self._corrections:
+            out.update(correction_mean=float(np.mean(self._corrections)), correction_max=float(max(self._corrections)))
+        return out
 
     def prepare(self) -> None:
         """The prior's ``prepare`` (an SCvx expert builds its formulations), where it has one."""
@@ -330,6 +338,9 @@ class LearnedResidualPolicy(LearnedPolicy):
         aug = np.concatenate(parts, axis=1)
         residual, _ = self.model.predict(self.normalize(aug), deterministic=deterministic)
         action = compose_action(prior_action, residual, self.residual_scale)
+        if episode_start is not None and bool(np.asarray(episode_start, dtype=bool).reshape(-1)[0]):
+            self._corrections = []
+        self._corrections.append(float(np.mean(np.abs(action[0] - prior_action[0]))))
         return (action[0] if single else action), state
 
 

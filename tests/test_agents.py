@@ -90,9 +90,20 @@ def test_fresh_residual_reproduces_prior_exactly(tmp_path):
         o, *_ = raw_env.step(a)
     assert policy.prior.starts[0] is True and policy.prior.resets == 1
     # the prior's episode statistics pass through (the evaluation records an expert prior's plans)
-    assert policy.last_episode_stats is None  # this prior keeps none
+    # a fresh residual corrects nothing; this prior keeps no statistics of its own
+    assert policy.last_episode_stats == {"correction_mean": 0.0, "correction_max": 0.0}
     policy.prior.last_episode_stats = {"plans": 3, "plan_times_s": [0.1]}
-    assert policy.last_episode_stats == {"plans": 3, "plan_times_s": [0.1]}
+    stats = policy.last_episode_stats
+    assert stats == {"plans": 3, "plan_times_s": [0.1], "correction_mean": 0.0, "correction_max": 0.0}
+    # a residual that corrects: the measure follows the applied action, not the raw residual
+    torch.nn.init.constant_(policy.model.policy.action_net.bias, 0.2)  # residual 0.2 -> 0.1 on the brakes
+    policy.reset()
+    o, _ = raw_env.reset(seed=6)
+    for t in range(10):
+        a, _ = policy.predict(o, episode_start=np.array([t == 0]))
+        o, *_ = raw_env.step(a)
+    stats = policy.last_episode_stats
+    assert 0.0 < stats["correction_mean"] <= stats["correction_max"] <= 0.1 + 1e-6
 
 
 # -- training --------------------------------------------------------------------------------------

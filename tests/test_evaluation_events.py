@@ -50,3 +50,24 @@ def test_expert_episode_reports_its_guidance_events():
     ev = count_events(pd.DataFrame([row]))
     assert ev["expert"]["episodes"] == 1
     assert ev["expert"]["target_unreachable"] == 1
+
+
+def test_residual_corrections_are_summarised_only_for_policies_that_report_them():
+    from agents.evaluation.corrections import markdown as corrections_markdown
+    from agents.evaluation.corrections import summarize
+
+    df = pd.DataFrame(
+        [
+            _row("residual", {"plans": 3, "correction_mean": 0.01, "correction_max": 0.05}),
+            _row("residual", {"plans": 4, "correction_mean": 0.03, "correction_max": 0.2}),
+            _row("residual", {"plans": 4, "correction_mean": float("nan")}),  # left out
+            _row("expert", {"plans": 3}),
+            _row("homing", None),
+        ]
+    )
+    s = summarize(df)
+    assert set(s) == {"residual"}
+    assert s["residual"]["episodes"] == 2 and s["residual"]["max"] == 0.2
+    assert s["residual"]["mean"] == pytest.approx(0.02) and s["residual"]["median"] == pytest.approx(0.02)
+    assert "| residual | 2 | 0.0200 | 0.0200 |" in "\n".join(corrections_markdown(s))
+    assert corrections_markdown({}) == [] and summarize(pd.DataFrame({"policy": ["x"]})) == {}

@@ -11,7 +11,7 @@ from pathlib import Path
 import pandas as pd
 
 from ..files import write_text
-from . import dispersion, events, plan_times, plots
+from . import corrections, dispersion, events, plan_times, plots
 from .config import DISPERSION_PRESETS, REFERENCE_POLICY, TRUTH_PRESETS, check_paired_with
 from .results import RESULTS_FILE, TRAJECTORIES_FILE, load_trajectories, read_record, read_results, sort_results
 from .statistics import cell_name, failed_mask, summarize
@@ -55,6 +55,7 @@ def build_report(out_dir: str | Path, paired_with: str | Sequence[str] | None = 
     summary["guidance_events"] = events.count_events(df)
     times = plan_times.collect(df)
     summary["plan_times"] = plan_times.summarize(times)
+    summary["corrections"] = corrections.summarize(df)
     if cfg.get("dispersions", "none") != "none":
         exact = dispersion.load_exact(out, base_seed)
         summary["dispersion_study"] = dispersion.study_summary(df, exact, n_samples, seed)
@@ -234,6 +235,7 @@ def render_markdown(
     lines += _paired_table(summary, references)
     lines += events.markdown(summary.get("guidance_events", {}))
     lines += plan_times.markdown(summary.get("plan_times", {}))
+    lines += corrections.markdown(summary.get("corrections", {}))
     lines += _cell_table(df, summary) + _failure_table(df)
     if figures:
         lines += ["", "## Figures", ""] + [f"![{Path(f).stem}]({f})" for f in figures]
