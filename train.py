@@ -76,6 +76,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="keyword for the prior's factory, e.g. replan_interval=null (repeatable)",
     )
     p.add_argument(
+        "--design-envs",
+        type=int,
+        default=0,
+        metavar="K",
+        help="with --truth: the first K training envs fly the design model instead (default: 0)",
+    )
+    p.add_argument(
         "--prior-features",
         action="store_true",
         help="residual: also observe the prior's guidance state (tracking error, time to go, aim point, wind estimate)",
@@ -167,6 +174,7 @@ def parse_args(argv=None) -> TrainConfig:
         start=a.start,
         dispersions=a.dispersions,
         truth=a.truth,
+        design_envs=a.design_envs,
         out=a.out,
         prior=a.prior,
         prior_kwargs=parse_assignments(a.prior_kwarg, "--prior-kwarg"),

@@ -175,6 +175,7 @@ def test_training_options_resolve_from_the_yaml_and_the_config(tmp_path):
     world = train_script.parse_args(["--truth", "structural", "--dispersions", "titan", "--prior-features"])
     assert (world.truth, world.dispersions, world.prior_features) == ("structural", "titan", True)
     assert train_script.parse_args([]).truth == "rigid" and train_script.parse_args([]).prior_features is False
+    assert train_script.parse_args(["--truth", "structural", "--design-envs", "2"]).design_envs == 2
 
 
 def test_ppo_with_options_flies_a_plain_env_holding_each_action(tmp_path):

@@ -115,3 +115,29 @@ def test_training_records_prior_features_and_a_resume_keeps_them(tmp_path):
     assert meta["prior_features"] is True and meta["obs_dim"] == 29
     with pytest.raises(ValueError, match="prior_features"):
         train(TrainConfig(**{**cfg.__dict__, "prior_features": False, "resume": str(run), "timesteps": 128}))
+
+
+def test_design_envs_fly_the_design_model_beside_the_truth_model(tmp_path):
+    from agents.training import make_train_env, resolve_hyperparams
+    from agents.training.envs import resolve_vec_env
+
+    cfg = _config(tmp_path, "residual", truth="structural", design_envs=1, n_envs=3, vec_env="dummy")
+    hp = resolve_hyperparams(cfg)
+    venv = make_train_env(cfg, hp)
+    try:
+        envs = venv.venv.envs if hasattr(venv, "venv") else venv.envs
+        mountings = [e.unwrapped.navigation_spec.mounting for e in envs]
+        assert mountings == ["body", "payload", "payload"]  # env 0 the rigid design model, the others the truth
+        venv.reset()
+        venv.step(np.zeros((3, 2), np.float32))
+    finally:
+        venv.close()
+    with pytest.raises(ValueError, match="design_envs = 3 of n_envs = 3; allowed: fewer than n_envs"):
+        resolve_hyperparams(_config(tmp_path, "residual", truth="structural", design_envs=3, n_envs=3))
+    with pytest.raises(ValueError, match="design_envs with truth = 'rigid'"):
+        TrainConfig(agent="residual", design_envs=1)
+    with pytest.raises(ValueError, match="design_envs = -1; allowed: an integer >= 0"):
+        TrainConfig(agent="residual", truth="structural", design_envs=-1)
+    ppo = TrainConfig(agent="ppo", truth="structural", design_envs=1, n_envs=2, vec_env="native")
+    with pytest.raises(ValueError, match="the batched env flies one world"):
+        resolve_vec_env(ppo, resolve_hyperparams(ppo))

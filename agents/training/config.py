@@ -63,6 +63,9 @@ class TrainConfig:
     truth: the env's truth model preset (``titan_physics.truth.TRUTH_PRESETS``) of the training and
         evaluation envs: "rigid" flies the design model; "structural" (with ``dispersions``, the
         mismatch study's "both" world) trains where the vehicle is not the model its prior plans on.
+    design_envs: with a truth model, the first this many of the training envs fly the design model
+        instead (truth "rigid", the same dispersions), so that the training world holds the vehicle
+        the prior plans on too: a residual learns where there is nothing to correct. 0: none.
     out: parent directory of the run directory.
     prior, prior_kwargs: the residual's prior, ``load_policy(prior, env, **prior_kwargs)``
         (e.g. the expert with a cheaper planning setting).
@@ -99,6 +102,7 @@ class TrainConfig:
     start: str = "random"
     dispersions: str = "none"
     truth: str = "rigid"
+    design_envs: int = 0
     out: str = "runs"
     prior: str = "expert"
     prior_kwargs: dict = field(default_factory=dict)
@@ -141,6 +145,10 @@ class TrainConfig:
             raise ValueError(f"dispersions = {self.dispersions!r} is unknown; allowed: {list(DISPERSION_PRESETS)}")
         if self.truth not in TRUTH_PRESETS:
             raise ValueError(f"truth = {self.truth!r} is unknown; allowed: {list(TRUTH_PRESETS)}")
+        if not _is_int(self.design_envs) or self.design_envs < 0:
+            raise ValueError(f"design_envs = {self.design_envs!r}; allowed: an integer >= 0")
+        if self.design_envs and self.truth == "rigid":
+            raise ValueError("design_envs with truth = 'rigid': every env flies the design model; allowed: 0")
         if not isinstance(self.out, (str, Path)) or not str(self.out):
             raise ValueError(f"out = {self.out!r}; allowed: a directory path")
         if not isinstance(self.prior, str) or not self.prior:
@@ -387,6 +395,11 @@ def resolve_hyperparams(config: TrainConfig) -> Hyperparams:
     n_envs = config.n_envs if config.n_envs is not None else entry.get("n_envs", 1)
     if not _is_int(n_envs) or not 1 <= n_envs <= MAX_ENVS:
         raise ValueError(f"{where}: n_envs = {n_envs!r}; allowed: an integer in [1, {MAX_ENVS}]")
+    if config.design_envs >= n_envs:
+        raise ValueError(
+            f"design_envs = {config.design_envs} of n_envs = {n_envs}; allowed: fewer than n_envs (the others fly "
+            "the truth model)"
+        )
     n_timesteps = config.timesteps if config.timesteps is not None else entry.get("n_timesteps")
     if isinstance(n_timesteps, float) and n_timesteps.is_integer():
         n_timesteps = int(n_timesteps)

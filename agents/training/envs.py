@@ -5,6 +5,7 @@ the held-out evaluation env (:class:`ScenarioCycle` over the paper's cells) and 
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import multiprocessing
 import signal
@@ -98,6 +99,24 @@ def _factory(config: TrainConfig, hp: Hyperparams, cells=None, shaping: bool = T
     )
 
 
+def _rank_factory(config: TrainConfig, hp: Hyperparams, rank: int) -> EnvFactory:
+    """Training env ``rank``'s factory: the design model (no truth model) for the first
+    ``config.design_envs``, else the configured world."""
+    factory = _factory(config, hp)
+    if rank < config.design_envs:
+        factory.env_kwargs.pop("truth", None)
+    return factory
+
+
+def _monitored(factory: EnvFactory, seed: int) -> gym.Env:
+    """One training env in a Monitor, its action space seeded ``seed`` (as SB3's make_vec_env does)."""
+    from stable_baselines3.common.monitor import Monitor
+
+    env = factory()
+    env.action_space.seed(seed)
+    return Monitor(env)
+
+
 def _native_available() -> bool:
     return all(importlib.util.find_spec(m) is not None for m in ("titan_env.vector", "agents.vec_adapter"))
 
@@ -124,6 +143,11 @@ def resolve_vec_env(config: TrainConfig, hp: Hyperparams) -> str:
                 f"vec_env = 'native' with agent = {config.agent!r}; allowed: only for 'ppo' (the residual's prior "
                 "runs beside each single env: use 'subproc', 'dummy' or 'ray')"
             )
+        if config.design_envs:
+            raise ValueError(
+                f"vec_env = 'native' with design_envs = {config.design_envs}: the batched env flies one world; "
+                "allowed: 'subproc', 'dummy' or 'ray' (or design_envs = 0)"
+            )
     return kind
 
 
@@ -140,9 +164,10 @@ def make_native_env(config: TrainConfig, hp: Hyperparams):
 
 def make_train_env(config: TrainConfig, hp: Hyperparams):
     """The training VecEnv: ``hp.n_envs`` envs from :class:`EnvFactory`, each in a Monitor and
-    seeded ``config.seed + i``, vectorised as ``config.vec_env`` says (SubprocVecEnv,
-    DummyVecEnv, :class:`~agents.training.ray_vec_env.RayVecEnv` or the native batched env), in
-    VecNormalize when configured."""
+    seeded ``config.seed + i`` (the first ``config.design_envs`` on the design model), vectorised
+    as ``config.vec_env`` says (SubprocVecEnv, DummyVecEnv,
+    :class:`~agents.training.ray_vec_env.RayVecEnv` or the native batched env), in VecNormalize
+    when configured."""
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
@@ -156,7 +181,14 @@ def make_train_env(config: TrainConfig, hp: Hyperparams):
             vec_env_cls = RayVecEnv
         else:
             vec_env_cls = SubprocVecEnv if kind == "subproc" else DummyVecEnv
-        venv = make_vec_env(_factory(config, hp), n_envs=hp.n_envs, seed=config.seed, vec_env_cls=vec_env_cls)
+        if config.design_envs:
+            fns = [
+                functools.partial(_monitored, _rank_factory(config, hp, i), config.seed + i) for i in range(hp.n_envs)
+            ]
+            venv = vec_env_cls(fns)
+            venv.seed(config.seed)  # each env seeded seed + i at its first reset, as make_vec_env does
+        else:
+            venv = make_vec_env(_factory(config, hp), n_envs=hp.n_envs, seed=config.seed, vec_env_cls=vec_env_cls)
     return VecNormalize(venv, **hp.normalize) if hp.normalize is not None else venv
 
 
