@@ -1,6 +1,7 @@
 """PPO from scratch over its training seeds: each seed's held-out figures and rliable's aggregates.
 
     python -m benchmarks.ppo_seeds [--dir docs/results/ppo_seeds] [--policy-prefix ppo] [--reps 2000]
+    python -m benchmarks.ppo_seeds --dir docs/results/ppo_both_seeds --world both   # a mismatch study per seed
 
 Reads ``<dir>/seed_<n>/results.csv``, each written by ``evaluate.py`` for one training seed's agent on
 the same held-out episodes (docs/results/ppo_seeds/README.md: the full 7x7 grid, titan wind,
@@ -34,11 +35,14 @@ _SEED_DIR = re.compile(r"^seed_(\d+)$")
 EPISODE_KEY = ["r0_scale", "v0_scale", "seed"]
 
 
-def load_seeds(directory: Path, policy_prefix: str = "ppo") -> dict[int, pd.DataFrame]:
-    """{training seed: the rows of its PPO agent} from ``directory/seed_<n>/results.csv``."""
+def load_seeds(directory: Path, policy_prefix: str = "ppo", world: str | None = None) -> dict[int, pd.DataFrame]:
+    """{training seed: the rows of its PPO agent} from ``directory/seed_<n>/results.csv`` (with
+    ``world``, a mismatch study's world: ``directory/seed_<n>/<world>/results.csv``)."""
     out = {}
     for d in sorted(directory.iterdir() if directory.is_dir() else ()):
         m = _SEED_DIR.match(d.name)
+        if m and world is not None:
+            d = d / world
         if not m or not (d / "results.csv").is_file():
             continue
         df = pd.read_csv(d / "results.csv")
@@ -123,6 +127,11 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dir", type=Path, default=DEFAULT_DIR, help="directory of seed_<n>/results.csv")
     p.add_argument("--policy-prefix", default="ppo", help="rows whose policy label contains this")
+    p.add_argument(
+        "--world",
+        default=None,
+        help="a mismatch study's world (exact, parametric, structural, both): read seed_<n>/<world>/results.csv",
+    )
     p.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
     p.add_argument("--json", type=Path, default=None, help="also write the figures as JSON here")
     a = p.parse_args(argv)
@@ -130,7 +139,7 @@ def main(argv=None) -> int:
         print(f"error: --reps {a.reps}; allowed: at least 100 bootstrap replications", file=sys.stderr)
         return 2
     try:
-        rows = load_seeds(a.dir, a.policy_prefix)
+        rows = load_seeds(a.dir, a.policy_prefix, a.world)
         agg = rliable_figures(rows, a.reps)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)

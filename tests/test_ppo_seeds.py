@@ -60,3 +60,15 @@ def test_the_iqm_is_over_every_episode_of_every_seed_not_over_the_seed_medians()
 def test_the_committed_seed_set_aggregates(root):
     rows = ppo_seeds.load_seeds(root / "docs" / "results" / "ppo_seeds")
     assert ppo_seeds.score_matrix(rows).shape == (len(rows), 196)
+
+
+def test_a_world_of_a_mismatch_study_is_read_per_seed(tmp_path):
+    for seed, miss in ((0, [1.0, 2.0]), (1, [3.0, 5.0])):
+        for world, shift in (("exact", 0.0), ("both", 10.0)):
+            d = tmp_path / f"seed_{seed}" / world
+            d.mkdir(parents=True)
+            _rows({seed: [m + shift for m in miss]})[seed].to_csv(d / "results.csv", index=False)
+    rows = ppo_seeds.load_seeds(tmp_path, "ppo", world="both")
+    assert np.array_equal(ppo_seeds.score_matrix(rows), [[11.0, 12.0], [13.0, 15.0]])
+    with pytest.raises(ValueError, match="found 0 seed_<n>/results.csv"):
+        ppo_seeds.load_seeds(tmp_path, "ppo")  # the worlds are one level down
