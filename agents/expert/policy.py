@@ -62,7 +62,7 @@ class _Episode:
         self.homing: HomingPolicy | None = None
         self.homing_steps = 0
         self.steps = 0
-        self.features = np.zeros(len(GUIDANCE_FEATURES))  # guidance_features after the latest step
+        self.x_flown = None  # the state (15,), NED, that the latest step's command was computed from
         self.stats = {
             "wind_replans": 0,
             "plans": 0,
@@ -159,7 +159,17 @@ class SCvxExpert:
         while no plan flies. What a learned correction on top of the expert can observe of it."""
         if not self._episodes:
             raise RuntimeError("guidance_features() before the first predict()")
-        return np.stack([ep.features for ep in self._episodes]).astype(np.float32)
+        rows = np.zeros((len(self._episodes), len(GUIDANCE_FEATURES)))
+        for row, ep in zip(rows, self._episodes):
+            row[10:12] = ep.wind.w[0:2]
+            if ep.plan is None:
+                continue
+            plan, tp = ep.plan, ep.t - ep.plan_t0
+            row[0:6] = (ep.x_flown - plan.state(min(tp, plan.t_f)))[0:6]
+            row[6] = max(plan.t_f - tp, 0.0)
+            row[7:9] = plan.X[-1, 0:2]
+            row[9] = float(plan.fallback == "min_landing_error")
+        return rows.astype(np.float32)
 
     @property
     def last_episode_stats(self) -> dict:
@@ -496,20 +506,15 @@ class SCvxExpert:
                     self._plan(ep, x, warm=False)
                 elif ep.plan.t_f - (ep.t - ep.plan_t0) > s.min_time_to_go:
                     self._plan(ep, x, warm=True)
-        ep.features = np.zeros(len(GUIDANCE_FEATURES))
-        ep.features[10:12] = ep.wind.w[0:2]
+        ep.x_flown = x
         if ep.plan is None:
             return self._homing_action(i, ep, obs, new, x_meas)
         plan = ep.plan
         tp = ep.t - ep.plan_t0
         u = plan.control(tp + 0.5 * dt)
-        dx = x - plan.state(min(tp, plan.t_f))
-        ep.features[0:6] = dx[0:6]
-        ep.features[6] = max(plan.t_f - tp, 0.0)
-        ep.features[7:9] = plan.X[-1, 0:2]
-        ep.features[9] = float(plan.fallback == "min_landing_error")
         if ep.gains is not None and tp < plan.t_f:
             k = min(int(tp / plan.t_f * (len(plan.t) - 1)), len(ep.gains) - 1)
+            dx = x - plan.state(tp)
             u = u - ep.gains[k] @ dx
         u = np.clip(u, 0.0, 1.0)
         ep.x, ep.u = x_meas, u

@@ -168,7 +168,6 @@ def make_train_env(config: TrainConfig, hp: Hyperparams):
     as ``config.vec_env`` says (SubprocVecEnv, DummyVecEnv,
     :class:`~agents.training.ray_vec_env.RayVecEnv` or the native batched env), in VecNormalize
     when configured."""
-    from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
     kind = resolve_vec_env(config, hp)
@@ -181,14 +180,10 @@ def make_train_env(config: TrainConfig, hp: Hyperparams):
             vec_env_cls = RayVecEnv
         else:
             vec_env_cls = SubprocVecEnv if kind == "subproc" else DummyVecEnv
-        if config.design_envs:
-            fns = [
-                functools.partial(_monitored, _rank_factory(config, hp, i), config.seed + i) for i in range(hp.n_envs)
-            ]
-            venv = vec_env_cls(fns)
-            venv.seed(config.seed)  # each env seeded seed + i at its first reset, as make_vec_env does
-        else:
-            venv = make_vec_env(_factory(config, hp), n_envs=hp.n_envs, seed=config.seed, vec_env_cls=vec_env_cls)
+        venv = vec_env_cls(
+            [functools.partial(_monitored, _rank_factory(config, hp, i), config.seed + i) for i in range(hp.n_envs)]
+        )
+        venv.seed(config.seed)  # each env seeded seed + i at its first reset, as SB3's make_vec_env does
     return VecNormalize(venv, **hp.normalize) if hp.normalize is not None else venv
 
 
