@@ -3,6 +3,7 @@
     python -m benchmarks.reports --list
     python -m benchmarks.reports --all [--dry-run] [--allow-dirty] [--root docs/results]
     python -m benchmarks.reports --only NAME [NAME ...] [--dry-run]
+    python -m benchmarks.reports --status
 
 ``docs/results/manifest.json`` lists every report folder and the commands that make it, in order.
 In a command ``{out}`` is the report's folder, ``{work}`` a scratch folder, ``{subdir:PATH}`` the
@@ -16,6 +17,10 @@ folder, and ``made_by.json`` records the commit and the commands. An interrupted
 run the same command again (``evaluate.py`` resumes its folders; training starts afresh).
 ``--dry-run`` prints the commands and runs nothing. Without ``--allow-dirty`` a working tree with
 uncommitted changes is refused, so that the commit in ``made_by.json`` is the code that flew.
+
+``--status`` says, for each report, the commit that made it (or that the manifest has not made it)
+and whether the code has changed since: any file outside ``docs/`` and ``tests/`` other than a
+markdown file. It exits 0 only when every report was made by the manifest at one commit.
 """
 
 from __future__ import annotations
@@ -161,12 +166,65 @@ def make(report: Report, root: Path, commit: str, dry_run: bool = False) -> None
     print(f"   -> {final}", flush=True)
 
 
+DOCS_ONLY = (":(exclude)docs", ":(exclude)tests", ":(exclude,glob)**/*.md")
+
+
+def made_at(report: Report, root: Path) -> str | None:
+    """The commit recorded in ``root/NAME/made_by.json``; ``None`` when the folder has none."""
+    try:
+        return json.loads((root / report.name / "made_by.json").read_text())["commit"]
+    except (OSError, json.JSONDecodeError, KeyError, TypeError):
+        return None
+
+
+def code_changed_since(commit: str) -> list[str] | None:
+    """The files outside the docs (``DOCS_ONLY``) that differ between ``commit`` and the working tree;
+    ``None`` when this clone does not have ``commit``."""
+    try:
+        _git("cat-file", "-e", f"{commit}^{{commit}}")
+    except subprocess.CalledProcessError:
+        return None
+    return _git("diff", "--name-only", commit, "--", ".", *DOCS_ONLY).splitlines()
+
+
+def status(reports: list[Report], root: Path) -> int:
+    """Print each report's state; 0 when all were made by the manifest at one commit, else 1."""
+    commits = {r.name: made_at(r, root) for r in reports}
+    for r in reports:
+        c = commits[r.name]
+        if c is None:
+            state = "not made by the manifest"
+        else:
+            changed = code_changed_since(c)
+            state = f"made at {c[:10]}, " + (
+                "a commit this clone does not have"
+                if changed is None
+                else "code unchanged since"
+                if not changed
+                else f"code changed since in {len(changed)} file(s): {', '.join(changed[:3])}"
+                + (" ..." if len(changed) > 3 else "")
+            )
+        print(f"{r.name:<30} {state}")
+    made = {c for c in commits.values() if c is not None}
+    missing = sum(c is None for c in commits.values())
+    one = len(made) == 1 and not missing
+    print(
+        f"every report made at one commit, {next(iter(made))[:10]}"
+        if one
+        else f"not at one commit: {missing} of {len(reports)} not made by the manifest, the rest at {len(made)} commit(s)"
+    )
+    return 0 if one else 1
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     which = p.add_mutually_exclusive_group(required=True)
     which.add_argument("--all", action="store_true", help="every report of the manifest")
     which.add_argument("--only", nargs="+", metavar="NAME", help="these reports")
     which.add_argument("--list", action="store_true", help="list the reports and exit")
+    which.add_argument(
+        "--status", action="store_true", help="which reports were made, at which commit; exit 1 unless all at one"
+    )
     p.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     p.add_argument("--allow-dirty", action="store_true", help="run with uncommitted changes in the working tree")
     p.add_argument("--root", type=Path, default=RESULTS, help="where the report folders go (default: docs/results)")
@@ -181,6 +239,8 @@ def main(argv=None) -> int:
         for r in reports:
             print(f"{r.name:<30} {r.what}")
         return 0
+    if a.status:
+        return status(reports, a.root)
     by_name = {r.name: r for r in reports}
     unknown = [n for n in a.only or () if n not in by_name]
     if unknown:

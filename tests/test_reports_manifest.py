@@ -109,3 +109,24 @@ def test_a_bad_manifest_is_refused_with_what_is_allowed(tmp_path):
     with pytest.raises(ValueError, match="no commands"):
         reports.load_manifest(path)
     assert sys.executable in reports.argv_of("python -m x")
+
+
+def test_status_names_the_commit_of_each_report_and_whether_all_share_one(tmp_path, capsys):
+    manifest = {"reports": [{"name": n, "commands": ["python -c pass"]} for n in ("a", "b")]}
+    path = tmp_path / "manifest.json"
+    path.write_text(json.dumps(manifest))
+    args = ["--manifest", str(path), "--root", str(tmp_path), "--status"]
+    head = reports._git("rev-parse", "HEAD")
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "made_by.json").write_text(json.dumps({"report": "a", "commit": head}))
+    assert reports.main(args) == 1
+    printed = capsys.readouterr().out
+    assert f"a{' ' * 29} made at {head[:10]}" in printed and "b" + " " * 29 + " not made by the manifest" in printed
+    assert "1 of 2 not made by the manifest" in printed
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "made_by.json").write_text(json.dumps({"report": "b", "commit": "0" * 40}))
+    assert reports.main(args) == 1
+    assert "a commit this clone does not have" in capsys.readouterr().out
+    (tmp_path / "b" / "made_by.json").write_text(json.dumps({"report": "b", "commit": head}))
+    assert reports.main(args) == 0
+    assert f"every report made at one commit, {head[:10]}" in capsys.readouterr().out
