@@ -109,10 +109,11 @@ def expand(text: str, out: Path, work: Path, resolve: bool = True) -> str:
 
     def one(m: re.Match) -> str:
         parent = Path(m.group(1))
-        dirs = [d for d in parent.iterdir() if d.is_dir()] if parent.is_dir() else []
+        where = parent if parent.is_absolute() else ROOT / parent  # the commands run in ROOT
+        dirs = [d.name for d in where.iterdir() if d.is_dir()] if where.is_dir() else []
         if len(dirs) != 1:
             raise ValueError(f"{{subdir:{parent}}}: {len(dirs)} directories in {parent}; allowed: exactly one")
-        return str(dirs[0])
+        return str(parent / dirs[0])
 
     return _SUBDIR.sub(one, text)
 
@@ -127,14 +128,23 @@ def _git(*args: str) -> str:
     return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
 
 
+def _from_root(path: Path) -> Path:
+    """``path`` relative to ROOT when it lies inside it (without resolving links), else as given."""
+    path = Path(path).absolute()
+    return path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+
+
 def make(report: Report, root: Path, commit: str, dry_run: bool = False) -> None:
     """Run ``report``'s commands into ``root/.NAME.new``, then put it in place of ``root/NAME``."""
     final, out, work = root / report.name, root / f".{report.name}.new", root / f".{report.name}.work"
     print(f"== {report.name}: {report.what}", flush=True)
+    # the command lines name the folders relative to ROOT, where they run, so that the reports record
+    # no machine's path (an evaluation writes its command into config.json and report.md)
+    out_arg, work_arg = _from_root(out), _from_root(work)
     for c in report.commands:
-        line = expand(c.run, out, work, resolve=not dry_run)
-        redirect = f" > {expand(c.stdout, out, work, False)}" if c.stdout else ""
-        print(f"   {line}{redirect}".replace(f"{ROOT}/", ""), flush=True)
+        line = expand(c.run, out_arg, work_arg, resolve=not dry_run)
+        redirect = f" > {expand(c.stdout, out_arg, work_arg, False)}" if c.stdout else ""
+        print(f"   {line}{redirect}", flush=True)
         if dry_run:
             continue
         if c.fresh:

@@ -130,3 +130,13 @@ def test_status_names_the_commit_of_each_report_and_whether_all_share_one(tmp_pa
     (tmp_path / "b" / "made_by.json").write_text(json.dumps({"report": "b", "commit": head}))
     assert reports.main(args) == 0
     assert f"every report made at one commit, {head[:10]}" in capsys.readouterr().out
+
+
+def test_the_commands_name_the_report_folders_relative_to_the_repository(tmp_path):
+    # an evaluation records its command line in config.json and report.md: no machine's path there
+    from pathlib import Path
+
+    assert reports._from_root(reports.RESULTS / ".x.new") == Path("docs/results/.x.new")
+    assert reports._from_root(tmp_path / ".x.new") == tmp_path / ".x.new"
+    line = reports.expand("python evaluate.py --out {out}", reports._from_root(reports.RESULTS / ".x.new"), tmp_path)
+    assert line == "python evaluate.py --out docs/results/.x.new"
