@@ -221,7 +221,8 @@ def status(reports: list[Report], root: Path) -> int:
     print(
         f"every report made at one commit, {next(iter(made))[:10]}"
         if one
-        else f"not at one commit: {missing} of {len(reports)} not made by the manifest, the rest at {len(made)} commit(s)"
+        else f"not at one commit: {missing} of {len(reports)} not made by the manifest, "
+        f"the rest at {len(made)} commit(s)"
     )
     return 0 if one else 1
 
