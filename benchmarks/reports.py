@@ -197,25 +197,25 @@ def code_changed_since(commit: str) -> list[str] | None:
     return _git("diff", "--name-only", commit, "--", ".", *DOCS_ONLY).splitlines()
 
 
+def _state(commit: str | None, changed: list[str] | None) -> str:
+    if commit is None:
+        return "not made by the manifest"
+    if changed is None:
+        return f"made at {commit[:10]}, a commit this clone does not have"
+    if not changed:
+        return f"made at {commit[:10]}, code unchanged since"
+    more = " ..." if len(changed) > 3 else ""
+    return f"made at {commit[:10]}, code changed since in {len(changed)} file(s): {', '.join(changed[:3])}{more}"
+
+
 def status(reports: list[Report], root: Path) -> int:
     """Print each report's state; 0 when all were made by the manifest at one commit, else 1."""
     commits = {r.name: made_at(r, root) for r in reports}
+    made = {c for c in commits.values() if c is not None}
+    changed = {c: code_changed_since(c) for c in made}  # one git diff per commit, not per report
     for r in reports:
         c = commits[r.name]
-        if c is None:
-            state = "not made by the manifest"
-        else:
-            changed = code_changed_since(c)
-            state = f"made at {c[:10]}, " + (
-                "a commit this clone does not have"
-                if changed is None
-                else "code unchanged since"
-                if not changed
-                else f"code changed since in {len(changed)} file(s): {', '.join(changed[:3])}"
-                + (" ..." if len(changed) > 3 else "")
-            )
-        print(f"{r.name:<30} {state}")
-    made = {c for c in commits.values() if c is not None}
+        print(f"{r.name:<30} {_state(c, changed.get(c))}")
     missing = sum(c is None for c in commits.values())
     one = len(made) == 1 and not missing
     print(
