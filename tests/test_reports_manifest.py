@@ -31,6 +31,7 @@ def test_every_command_is_accepted_by_its_cli(root, monkeypatch, evaluate_cli):
     from conftest import load_script
 
     import agents
+    from agents.evaluation.config import parse_variant
 
     evaluate, train = evaluate_cli, load_script("train")
 
@@ -49,6 +50,7 @@ def test_every_command_is_accepted_by_its_cli(root, monkeypatch, evaluate_cli):
                     )
                 for variant in args.variant or ():
                     assert variant[0].split("=", 1)[1] in registered, (report.name, variant)
+                    parse_variant(variant)  # its options are fields of the policy's settings
             elif argv[1] == "train.py":
                 train.build_parser().parse_args(argv[2:])
             else:
