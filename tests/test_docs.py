@@ -6,10 +6,11 @@ import subprocess
 
 import pytest
 
-# Words of a work log, not of a reference: sessions, issue numbers, retirements, hand-overs.
+# The guard names what it guards against: the vocabulary of a work log, not of a reference.
 HISTORY = re.compile(r"\bsessions?\b|\bissues? #?\d+|\bretired in\b|\bthe next (?:person|developer)\b", re.IGNORECASE)
-BENCHMARK = re.compile(r"python -m benchmarks\.([a-z_][a-z0-9_]*)|python benchmarks/([a-z_][a-z0-9_]*)\.py")
-BENCHMARK_FILE = re.compile(r"\bbenchmarks/([a-z_][a-z0-9_]*)\.py")
+MODULE = re.compile(r"python -m benchmarks\.([a-z_]\w*)")
+PATH = re.compile(r"\bbenchmarks/([a-z_]\w*)\.py")  # a path, or a file run as a script
+AS_SCRIPT = re.compile(r"python benchmarks/\w+\.py")
 
 
 def _product_texts(root):
@@ -32,12 +33,11 @@ def test_the_docs_hold_no_development_history(root):
 def test_every_benchmark_the_docs_cite_exists_and_is_run_as_a_module(root):
     missing, as_script = [], []
     for path in _product_texts(root):
-        text = path.read_text()
-        names = {module or script for module, script in BENCHMARK.findall(text)} | set(BENCHMARK_FILE.findall(text))
-        gone = [n for n in sorted(names) if not (root / "benchmarks" / f"{n}.py").is_file()]
-        missing += [f"{path.relative_to(root)}: benchmarks/{n}.py" for n in gone]
-        for _, script in BENCHMARK.findall(text):
-            if script:  # run as a file, a benchmark cannot import the project's packages
-                as_script.append(f"{path.relative_to(root)}: python benchmarks/{script}.py")
+        text, where = path.read_text(), path.relative_to(root)
+        names = set(MODULE.findall(text)) | set(PATH.findall(text))
+        gone = sorted(n for n in names if not (root / "benchmarks" / f"{n}.py").is_file())
+        missing += [f"{where}: benchmarks/{n}.py" for n in gone]
+        # run as a file, a benchmark cannot import the project's packages
+        as_script += [f"{where}: {cited}" for cited in AS_SCRIPT.findall(text)]
     assert not missing, "cited benchmarks that do not exist:\n" + "\n".join(missing)
     assert not as_script, "cite benchmarks as `python -m benchmarks.NAME`:\n" + "\n".join(as_script)
