@@ -1,7 +1,7 @@
 """Re-make the committed reports of docs/results/ at the current commit, from their manifest.
 
     python -m benchmarks.reports --list
-    python -m benchmarks.reports --all [--dry-run] [--allow-dirty] [--root docs/results]
+    python -m benchmarks.reports --all [--dry-run] [--allow-dirty] [--keep-going] [--root docs/results]
     python -m benchmarks.reports --only NAME [NAME ...] [--dry-run]
     python -m benchmarks.reports --status
 
@@ -15,7 +15,9 @@ A report is made in ``ROOT/.NAME.new`` and replaces ``ROOT/NAME`` only when ever
 succeeded; the files named in its ``keep`` (hand-written READMEs) are carried over from the old
 folder, and ``made_by.json`` records the commit and the commands. An interrupted report resumes:
 run the same command again (``evaluate.py`` resumes its folders; training starts afresh).
-``--dry-run`` prints the commands and runs nothing. Without ``--allow-dirty`` a working tree with
+A failing command stops the queue, unless ``--keep-going``: then the reports after it are made, the
+failures are listed at the end and the exit status is 1. ``--dry-run`` prints the commands and runs
+nothing. Without ``--allow-dirty`` a working tree with
 uncommitted changes is refused, so that the commit in ``made_by.json`` is the code that flew.
 
 ``--status`` says, for each report, the commit that made it (or that the manifest has not made it)
@@ -237,6 +239,9 @@ def main(argv=None) -> int:
         "--status", action="store_true", help="which reports were made, at which commit; exit 1 unless all at one"
     )
     p.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
+    p.add_argument(
+        "--keep-going", action="store_true", help="after a failing report, make the others; exit 1 at the end"
+    )
     p.add_argument("--allow-dirty", action="store_true", help="run with uncommitted changes in the working tree")
     p.add_argument("--root", type=Path, default=RESULTS, help="where the report folders go (default: docs/results)")
     p.add_argument("--manifest", type=Path, default=MANIFEST, help="the manifest (default: docs/results/manifest.json)")
@@ -263,8 +268,18 @@ def main(argv=None) -> int:
         print("error: the working tree has uncommitted changes; commit them or pass --allow-dirty", file=sys.stderr)
         return 2
     print(f"commit {commit}{' (dry run)' if a.dry_run else ''}", flush=True)
+    failed = []
     for r in chosen:
-        make(r, a.root, commit, a.dry_run)
+        try:
+            make(r, a.root, commit, a.dry_run)
+        except SystemExit as exc:
+            if not a.keep_going:
+                raise
+            print(exc, file=sys.stderr, flush=True)
+            failed.append(r.name)
+    if failed:
+        print(f"error: {len(failed)} of {len(chosen)} report(s) failed: {', '.join(failed)}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -61,3 +61,29 @@ def test_cli_evaluates_a_best_directory(run_dir, tmp_path, evaluate_cli, capsys)
     # resuming with the same command flies nothing and keeps the rows
     assert evaluate_cli.main([*argv, "--out", str(out), "--no-progress"]) == 0
     assert len(read_results(out / "results.csv")) == 26
+
+
+def test_a_directory_inside_the_repository_is_recorded_relative_to_it(root, tmp_path):
+    """config.json names no machine's paths for the repository's own agents; others stay absolute."""
+    from agents.evaluation.config import REPO_ROOT, EvalConfig, recorded_dir
+    from agents.evaluation.runner import prepare_output
+
+    assert REPO_ROOT == root.resolve()
+    inside, outside = str(root / "models" / "ppo"), str(tmp_path)
+    assert recorded_dir(inside) == "models/ppo"
+    assert recorded_dir(outside) == str(tmp_path.resolve())
+    assert recorded_dir(str(tmp_path / "a" / "b"), root=tmp_path) == "a/b"
+    cfg = EvalConfig(
+        policies=("mine", "theirs"), agent_dirs={"mine": inside, "theirs": outside}, out=str(tmp_path / "o")
+    )
+    assert cfg.result_fields()["agent_dirs"] == {"mine": "models/ppo", "theirs": str(tmp_path.resolve())}
+    # a folder that recorded the absolute path resumes; one that recorded another directory does not
+    prepare_output(cfg)
+    record = json.loads((tmp_path / "o" / "config.json").read_text())
+    record["result_fields"]["agent_dirs"]["mine"] = str((root / "models" / "ppo").resolve())
+    (tmp_path / "o" / "config.json").write_text(json.dumps(record))
+    prepare_output(cfg)
+    record["result_fields"]["agent_dirs"]["mine"] = str((root / "models" / "residual").resolve())
+    (tmp_path / "o" / "config.json").write_text(json.dumps(record))
+    with pytest.raises(ValueError, match="agent_dirs"):
+        prepare_output(cfg)

@@ -68,7 +68,7 @@ def test_the_dry_run_prints_every_command_and_runs_nothing(tmp_path, capsys):
     assert not any(tmp_path.iterdir())
 
 
-def test_a_report_replaces_its_folder_only_when_its_commands_succeed(tmp_path):
+def test_a_report_replaces_its_folder_only_when_its_commands_succeed(tmp_path, capfd):
     write = "import pathlib, sys; pathlib.Path(sys.argv[1]).write_text(sys.argv[2])"
     manifest = {
         "reports": [
@@ -100,6 +100,12 @@ def test_a_report_replaces_its_folder_only_when_its_commands_succeed(tmp_path):
         reports.main([*args, "bad"])
     assert (tmp_path / "bad" / "result.txt").read_text() == "old"
     assert reports.main([*args, "nothing"]) == 2
+    # --keep-going makes the reports after a failing one, and exits 1 naming the failure
+    (tmp_path / "good" / "result.txt").write_text("old")
+    assert reports.main(["--keep-going", *args, "bad", "good"]) == 1
+    assert (tmp_path / "good" / "result.txt").read_text() == "new"
+    assert (tmp_path / "bad" / "result.txt").read_text() == "old"
+    assert "1 of 2 report(s) failed: bad" in capfd.readouterr().err
 
 
 def test_a_bad_manifest_is_refused_with_what_is_allowed(tmp_path):

@@ -28,6 +28,19 @@ REFERENCE_POLICY = "expert"
 # so that directories made before it existed still resume).
 RESULT_FIELDS = ("policies", "grid", "wind", "seeds", "base_seed", "max_time", "trajectory_seeds")
 _LABEL_FORBIDDEN = "|,\n\r"
+# The checkout this package lies in (None for an installed copy): trained-agent directories inside it
+# are recorded relative to it, so that a config.json names no machine's paths.
+_REPO = Path(__file__).resolve().parents[2]
+REPO_ROOT = _REPO if (_REPO / "pyproject.toml").is_file() else None
+
+
+def recorded_dir(path: str, root: Path | None = REPO_ROOT) -> str:
+    """How config.json records a trained-agent directory: relative to the repository ``root`` (POSIX
+    separators) when the directory lies inside it, else its absolute path."""
+    p = Path(path).resolve()
+    if root is not None and p.is_relative_to(root):
+        return p.relative_to(root).as_posix()
+    return str(p)
 
 
 def _default_workers() -> int:
@@ -113,7 +126,7 @@ class EvalConfig:
         d["policies"] = list(self.policies)
         d["trajectory_seeds"] = list(self.trajectory_seeds)
         d["paired_with"] = list(self.paired_with)
-        d["agent_dirs"] = dict(self.agent_dirs)
+        d["agent_dirs"] = {label: recorded_dir(path) for label, path in self.agent_dirs}
         d["variants"] = {label: {"policy": name, "options": json.loads(opts)} for label, name, opts in self.variants}
         return d
 

@@ -8,13 +8,14 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import os
 from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
 
 from ..files import write_text
-from .config import EvalConfig, Task, make_tasks
+from .config import EvalConfig, Task, make_tasks, recorded_dir
 from .episode import check_policies, make_env
 from .lock import OutputLock
 from .results import (
@@ -52,6 +53,9 @@ def prepare_output(config: EvalConfig):
         old_fields = old.get("result_fields", {})
         if not isinstance(old_fields, dict):
             raise ValueError(f"{path}: 'result_fields' is a {type(old_fields).__name__}; restore the file")
+        if isinstance(old_fields.get("agent_dirs"), dict):  # absolute paths inside the repository, as recorded before
+            dirs = {k: recorded_dir(v) if os.path.isabs(str(v)) else v for k, v in old_fields["agent_dirs"].items()}
+            old_fields = {**old_fields, "agent_dirs": dirs}
         new_fields = config.result_fields()
         keys = list(dict.fromkeys([*new_fields, *old_fields]))
         diff = {k: (old_fields.get(k), new_fields.get(k)) for k in keys if old_fields.get(k) != new_fields.get(k)}
