@@ -17,8 +17,8 @@ folder, and ``made_by.json`` records the commit and the commands. An interrupted
 run the same command again (``evaluate.py`` resumes its folders; training starts afresh).
 A failing command stops the queue, unless ``--keep-going``: then the reports after it are made, the
 failures are listed at the end and the exit status is 1. ``--dry-run`` prints the commands and runs
-nothing. Without ``--allow-dirty`` a working tree with
-uncommitted changes is refused, so that the commit in ``made_by.json`` is the code that flew.
+nothing. Without ``--allow-dirty`` a working tree with uncommitted changes is refused, so that the
+commit in ``made_by.json`` is the code that flew.
 
 ``--status`` says, for each report, the commit that made it (or that the manifest has not made it)
 and whether the code has changed since: any file outside ``docs/`` and ``tests/`` other than a

@@ -15,7 +15,7 @@ from pathlib import Path
 import pandas as pd
 
 from ..files import write_text
-from .config import EvalConfig, Task, make_tasks, recorded_dir
+from .config import REPO_ROOT, EvalConfig, Task, make_tasks, recorded_dir
 from .episode import check_policies, make_env
 from .lock import OutputLock
 from .results import (
@@ -53,7 +53,7 @@ def prepare_output(config: EvalConfig):
         old_fields = old.get("result_fields", {})
         if not isinstance(old_fields, dict):
             raise ValueError(f"{path}: 'result_fields' is a {type(old_fields).__name__}; restore the file")
-        if isinstance(old_fields.get("agent_dirs"), dict):  # absolute paths inside the repository, as recorded before
+        if isinstance(old_fields.get("agent_dirs"), dict):  # an absolute path inside the repository: the same directory
             dirs = {k: recorded_dir(v) if os.path.isabs(str(v)) else v for k, v in old_fields["agent_dirs"].items()}
             old_fields = {**old_fields, "agent_dirs": dirs}
         new_fields = config.result_fields()
@@ -94,8 +94,8 @@ def run_versions() -> dict:
             return None
 
     code = {"package": "titan-parafoil", "version": version("titan-parafoil"), "git_commit": None, "git_dirty": None}
-    root = Path(__file__).resolve().parents[2]
-    if (root / ".git").exists():
+    root = REPO_ROOT
+    if root is not None and (root / ".git").exists():
         import subprocess
 
         try:
